@@ -37,8 +37,10 @@ from typing import Any, Sequence
 import numpy as np
 import pinocchio as pin
 
+from contact_laws import _jit
 from contact_laws.base import ContactLaw, ContactProblem, LawOutput
 
+from . import _kernels as K
 from .contact import ContactState, WheelContact
 from .model import RoverData, RoverModel
 from .terrain import Terrain
@@ -234,6 +236,45 @@ class _Dynamics:
         return self._u_free
 
 
+class _CompiledDynamics:
+    """:class:`_Dynamics` through :func:`rover_sim._kernels.dyn_build` (built lazily, once)."""
+
+    def __init__(self, M, c, f, D, h, A_w, A_J, b_J, v):
+        self._args = (M, c, f, D, h, A_w, A_J, b_J, v)
+        self.kind = 0           # factor kind once built (1 Cholesky, 2 LU)
+        self._W = self._u_free = None
+
+    def _build(self):
+        M, c, f, D, h, A_w, A_J, b_J, v = self._args
+        n, nw6, nJ = M.shape[0], A_w.shape[0], A_J.shape[0]
+        self.Mt, self.piv = np.empty((n, n)), np.empty(n, dtype=np.int64)
+        self.dv_free, self.P = np.empty(n), np.empty((n, nw6))
+        self.mu_free, self.mu_P = np.empty(nJ), np.empty((nJ, nw6))
+        self._W, self._u_free = np.empty((nw6, nw6)), np.empty((nw6 // 6, 6))
+        self.kind = K.dyn_build(M, c, f, D, h, A_w, A_J, b_J, v, self.Mt, self.piv, self.dv_free,
+                                self.P, self.mu_free, self.mu_P, self._W, self._u_free)
+        if not self.kind:
+            raise np.linalg.LinAlgError("Singular matrix")
+
+    def delassus(self):
+        if not self.kind:
+            self._build()
+        return self._W
+
+    def u_free(self):
+        if not self.kind:
+            self._build()
+        return self._u_free
+
+    def seconds(self) -> float:
+        """Time of one build (the timing hook moves it from the law's phase to the solve's)."""
+        t0 = time.perf_counter()
+        saved = self.__dict__.copy()
+        self._build()
+        self.__dict__.update(saved)
+        return time.perf_counter() - t0
+
+
 class Simulator:
     """Steps a rover with a contact law on a terrain.  Constant after construction."""
 
@@ -300,7 +341,65 @@ class Simulator:
                                                                     self._hold_rows[-1] + 1)):
             self._hold_rows = slice(int(self._hold_rows[0]), int(self._hold_rows[-1]) + 1)
         self.nw = model.nw
+        # wheel i's rows of A_w vanish outside the columns that support it (kernels: A_iᵀ G_i A_i)
+        sup_mask = self.contact._support > 0.0
+        self._nsup = sup_mask.sum(axis=1).astype(np.int64)
+        self._sup = np.zeros((self.nw, model.nv), dtype=np.int64)
+        for i in range(self.nw):
+            cols = np.flatnonzero(sup_mask[i])
+            self._sup[i, :cols.size] = cols
+        self._G0 = np.zeros((self.nw, 6, 6))
+        self._build_actuation_plan()
+        self.compiled = _jit.ENABLED  # the compiled step (rover_sim._kernels); False: NumPy path
         self.timing = None  # optional: a dict; step() then adds seconds per phase (benchmarks)
+
+    def _build_actuation_plan(self):
+        """The compiled actuation (``_kernels.actuate``): mimic rows, constant holds, speed servos
+        and torques as rows of one integer and one float table; schedule-driven velocity and hold
+        rows stay in Python (``_plan_rows``)."""
+        ops, vals = [], []
+        for k, (j, jm) in enumerate(self._mimic_idx):
+            ops.append([K.OP_MIMIC, 0, j, jm, k, 0])
+            vals.append([0.0, 0.0, self._mimic_mult[k], self._mimic_off[k]])
+        if self._hold_rows is not None:
+            rows = np.arange(self._A_J.shape[0])[self._hold_rows]
+            for row, iq, val in zip(rows, self._hold_iq, self._hold_val):
+                ops.append([K.OP_HOLD, 0, iq, 0, row, 0])
+                vals.append([0.0, 0.0, 0.0, val])
+        self._cmd_compiled, self._plan_rows = [], []
+        for p in self._plan_loop:
+            cmd, ivs = p[0], p[1]
+            if cmd.kind not in ("speed", "torque"):
+                self._plan_rows.append(p)
+                continue
+            c = len(self._cmd_compiled)
+            self._cmd_compiled.append((cmd.value, cmd.kind == "speed"))
+            for iv in ivs:
+                ops.append([K.OP_SPEED if cmd.kind == "speed" else K.OP_TORQUE, iv, 0, 0, 0, c])
+                vals.append([cmd.gain, cmd.limit, 0.0, 0.0])
+        self._ops = np.array(ops, dtype=np.int64).reshape(-1, 6)
+        self._vals = np.array(vals, dtype=float).reshape(-1, 4)
+
+    def _actuation_compiled(self, t: float, q: np.ndarray, v: np.ndarray):
+        """:meth:`_actuation` through ``_kernels.actuate`` (same arithmetic)."""
+        nv, h, alpha = self.model.nv, self.h, self.baumgarte
+        th = t + h   # efforts act over [t, t+h]; velocity-level targets are for v_{k+1}, at t+h
+        cmd_val = np.array([value(th) if speed else value(t) for value, speed in self._cmd_compiled])
+        f, D, b_J = np.empty(nv), np.empty(nv), np.empty(self._A_J.shape[0])
+        K.actuate(q, v, cmd_val, h, alpha, self._ops, self._vals, f, D, b_J)
+        for cmd, ivs, iqs, cont, sl in self._plan_rows:
+            if cmd.kind == "velocity":
+                b_J[sl] = cmd.value(th)
+            else:
+                b_J[sl] = cmd.value.rate(t) + alpha * self._hold_error(cmd, iqs, cont, th, q) / h
+        return f, D, self._A_J, b_J
+
+    def _hold_error(self, cmd, iqs, cont, th, q):
+        if self._any_cont[id(cmd)]:
+            theta = np.where(cont, np.arctan2(q[iqs + cont], q[iqs]), q[iqs])
+            err = cmd.value(th) - theta
+            return np.where(cont, (err + np.pi) % (2 * np.pi) - np.pi, err)  # shortest way round
+        return cmd.value(th) - q[iqs]
 
     @staticmethod
     def _eps(S: np.ndarray) -> float:
@@ -342,13 +441,7 @@ class Simulator:
             elif kind == "velocity":
                 b_J[sl] = cmd.value(t + h)
             else:  # hold
-                if self._any_cont[id(cmd)]:
-                    theta = np.where(cont, np.arctan2(q[iqs + cont], q[iqs]), q[iqs])
-                    err = cmd.value(t + h) - theta
-                    err = np.where(cont, (err + np.pi) % (2 * np.pi) - np.pi, err)  # shortest way round
-                else:
-                    err = cmd.value(t + h) - q[iqs]
-                b_J[sl] = cmd.value.rate(t) + alpha * err / h
+                b_J[sl] = cmd.value.rate(t) + alpha * self._hold_error(cmd, iqs, cont, t + h, q) / h
         return f, D, self._A_J, b_J
 
     def problem(self, cs: ContactState, t: float, dyn=None) -> ContactProblem:
@@ -369,6 +462,8 @@ class Simulator:
         a law that asked for the Delassus operator gets its Δv from it (Δv = Δv_free + h P λ_w)
         instead of a second solve.  With ``self.timing`` a dict, the phases are timed into it
         (``dynamics``, ``contact``, ``law``, ``solve``; seconds, accumulated)."""
+        if self.compiled:
+            return self._step_compiled(q, v, t, state)
         clock = _NO_CLOCK if self.timing is None else _Laps(self.timing)
         h = self.h
         M_t, c = self.data.compute(q, v)
@@ -395,6 +490,55 @@ class Simulator:
         tau = f - D * dv
         res = StepResult(q_next, v_next, state_next, cs, lam_applied, tau,
                          self._row_names, mu[:A_J.shape[0]] / h)
+        clock.lap("solve", last=True)
+        return res
+
+    def _step_compiled(self, q: np.ndarray, v: np.ndarray, t: float, state: Any) -> StepResult:
+        """:meth:`step` through the compiled kernels of :mod:`rover_sim._kernels` (same equations,
+        same order of decisions; results equal to round-off)."""
+        clock = _NO_CLOCK if self.timing is None else _Laps(self.timing)
+        h, nw, nv = self.h, self.nw, self.model.nv
+        pd = self.data.pin_data
+        pin.computeAllTerms(self.model.pin_model, pd, q, v)   # M (upper triangle), nle, FK, J
+        M, c = pd.M, pd.nle                                    # views: read before the next call
+        clock.lap("dynamics")
+        cs = self.contact.compute(self.data, v)
+        clock.lap("contact")
+        f, D, A_J, b_J = self._actuation_compiled(t, q, v)
+        dyn = _CompiledDynamics(M, c, f, D, h, cs.A_w, A_J, b_J, v) if self.law.needs_dynamics else None
+        problem = self.problem(cs, t, dyn)
+        clock.lap("solve")
+        out: LawOutput = self.law.evaluate(problem, state)
+        clock.lap("law")
+        if clock.on and dyn is not None and dyn.kind:
+            clock.move("law", "solve", dyn.seconds())
+        dv, mu, u_next, lam_applied, tau = (np.empty(nv), np.empty(A_J.shape[0]), np.empty((nw, 6)),
+                                            np.empty((nw, 6)), np.empty(nv))
+        G, rows = out.G, out.rows
+        if rows is None and G is None and dyn is not None and dyn.kind:
+            K.dyn_finish(dyn.dv_free, dyn.P, dyn.mu_free, dyn.mu_P, h, out.lam_w, cs.A_w, v, f, D,
+                         dv, mu, u_next, tau)
+            lam_applied[:] = out.lam_w
+            status = 0
+        else:
+            use_G = G is not None
+            G = G if use_G else self._G0
+            if rows is None:
+                status = K.kkt_plain(M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup,
+                                     self._nsup, A_J, b_J, v, dv, mu, u_next, lam_applied, tau)
+            else:
+                mu_w = np.empty((nw, 6))
+                status = K.kkt_rows(M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup,
+                                    self._nsup, A_J, b_J, v, rows.mask, rows.target, rows.unilateral,
+                                    dv, mu, mu_w, u_next, lam_applied, tau)
+        if status:
+            raise np.linalg.LinAlgError("Singular matrix")
+        v_next = v + dv
+        q_next = pin.integrate(self.model.pin_model, q, h * v_next)
+        clock.lap("solve")
+        state_next = self.law.advance(problem, state, u_next, lam_applied)
+        clock.lap("law")
+        res = StepResult(q_next, v_next, state_next, cs, lam_applied, tau, self._row_names, mu / h)
         clock.lap("solve", last=True)
         return res
 

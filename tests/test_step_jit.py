@@ -1,0 +1,123 @@
+"""Issue 8: the compiled step (rover_sim._kernels) against the NumPy step it replaces.
+
+Every step below starts the two paths from the same (q, v, t, law state) taken from a NumPy run,
+so the comparison is of one step's arithmetic, not of two trajectories that drift apart.  The
+NumPy path is itself checked against closed forms and Pinocchio in test_dynamics.py; the kernels'
+factorisations are checked against NumPy's here too.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from contact_laws import _jit, available_laws
+from rover_sim import _kernels as K
+from rover_sim.scenario import build, load_scenario
+
+from .conftest import SCENARIOS
+
+TOL = {
+    "factor_rel": 1e-12,     # Cholesky / LU solves against numpy.linalg.solve
+    "dv_abs": 1e-9,          # m/s, rad/s: Δv of one step, compiled vs NumPy
+    "lam_rel": 1e-7,         # applied wheel wrench, relative to the largest component
+    # ideal rolling: 4–6 wheels on one rigid chassis are redundant rows; the regularisation
+    # ε = 1e-10 (relative) makes their split unique but amplifies round-off by up to 1/ε
+    "lam_rel_redundant": 1e-4,
+    "mu_rel": 1e-7,          # joint-row multipliers, relative to the largest
+    "force_floor": 1e-6,     # N, N·m: the scale below which a difference is absolute
+    "force_floor_redundant": 1e-4,
+}
+
+pytestmark = pytest.mark.skipif(not _jit.ENABLED, reason="Numba not available or ROVER_SIM_JIT=0")
+
+CASES = [
+    ("rocker_bogie_flat_sand.toml", 400),
+    ("four_wheel_skid_turn.toml", 300),
+    ("single_wheel_slip_sweep.toml", 300),
+]
+
+
+def test_factorisations_match_numpy():
+    rng = np.random.default_rng(0)
+    for n in (1, 5, 20):
+        A = rng.normal(size=(n, n))
+        S = A @ A.T + n * np.eye(n)
+        B = rng.normal(size=(n, 3))
+        ref = np.linalg.solve(S, B)
+        L = S.copy()
+        assert K.chol(L)
+        X = B.copy()
+        K.chol_solve(L, X)
+        assert np.max(np.abs(X - ref)) <= TOL["factor_rel"] * np.max(np.abs(ref)) * n
+        U, piv = A.copy(), np.empty(n, dtype=np.int64)
+        assert K.lu(U, piv)
+        X = B.copy()
+        K.lu_solve(U, piv, X)
+        ref = np.linalg.solve(A, B)
+        assert np.max(np.abs(X - ref)) <= 1e-9 * np.max(np.abs(ref))
+    assert not K.chol(-np.eye(3))
+    assert not K.lu(np.zeros((3, 3)), np.empty(3, dtype=np.int64))
+
+
+def _close(a, b, rel, floor):
+    """(largest difference, allowed): relative to the largest |b|, never below ``floor``."""
+    if not np.size(b):
+        return 0.0, 0.0
+    return float(np.max(np.abs(a - b))), max(rel * float(np.max(np.abs(b))), floor)
+
+
+@pytest.mark.parametrize("law", sorted(set(available_laws()) - {"demo_law"}))
+@pytest.mark.parametrize("scenario,n_steps", CASES)
+def test_compiled_step_matches_numpy_step(scenario, n_steps, law):
+    # ideal rolling cannot slip: a test bed that prescribes 20 % slip is a contradiction
+    overrides = ["testbed.slip=0.0"] if (law == "ideal_rolling" and "single_wheel" in scenario) else []
+    scn = load_scenario(SCENARIOS / scenario, overrides, law=law)
+    sim, q, v = build(scn)
+    state, t = sim.initial_state(), 0.0
+    redundant = law == "ideal_rolling"
+    lam_rel = TOL["lam_rel_redundant"] if redundant else TOL["lam_rel"]
+    floor = TOL["force_floor_redundant"] if redundant else TOL["force_floor"]
+    for k in range(n_steps):
+        sim.compiled = False
+        ref = sim.step(q, v, t, state)
+        sim.compiled = True
+        res = sim.step(q, v, t, state)
+        err = float(np.max(np.abs(res.v - ref.v)))
+        assert err <= TOL["dv_abs"], f"step {k}: |Δv| differs by {err:.3g}"
+        e, tol = _close(res.lam_applied, ref.lam_applied, lam_rel, floor)
+        assert e <= tol, f"step {k}: wheel wrench differs by {e:.3g} N (tol {tol:.3g})"
+        e, tol = _close(res.lam_rows, ref.lam_rows, max(TOL["mu_rel"], lam_rel), floor)
+        assert e <= tol, f"step {k}: joint-row multipliers differ by {e:.3g} (tol {tol:.3g})"
+        assert np.allclose(res.tau, ref.tau, rtol=1e-9, atol=1e-9)
+        assert np.allclose(res.q, ref.q, rtol=0.0, atol=1e-12)
+        q, v, state, t = ref.q, ref.v, ref.state, t + sim.h
+
+
+def test_compiled_actuation_matches_python():
+    """Every command kind, saturating and not, constant and scheduled, continuous joints included."""
+    from contact_laws import make_law
+    from rover_sim.integrator import JointCommand, Schedule, Simulator
+    from rover_sim.model import load_rover
+    from rover_sim.terrain import Flat
+    import pinocchio as pin
+
+    model = load_rover(SCENARIOS.parent / "models/urdf/rocker_bogie.urdf")
+    ramp = Schedule((0.0, 1.0), (0.0, 2.0))
+    cmds = [
+        JointCommand("speed", ("left_front_wheel_joint", "left_middle_wheel_joint"), ramp, 200.0, 5.0),
+        JointCommand("speed", ("right_front_wheel_joint",), Schedule.constant(1.0), 50.0),
+        JointCommand("torque", ("right_middle_wheel_joint", "left_front_wheel_joint"), ramp),
+        JointCommand("hold", ("left_rear_steer_joint", "right_rear_steer_joint"), Schedule.constant(0.1)),
+        JointCommand("hold", ("left_front_steer_joint",), ramp),
+        JointCommand("hold", ("right_rear_wheel_joint",), ramp),          # continuous: wraps
+        JointCommand("velocity", ("right_front_steer_joint",), ramp),
+    ]
+    sim = Simulator(model, Flat(), make_law("visco_elastic"), cmds, h=1e-3, gravity=3.711)
+    rng = np.random.default_rng(3)
+    for t in (0.0, 0.3, 0.9995, 2.0):
+        q = pin.randomConfiguration(model.pin_model, -np.ones(model.nq), np.ones(model.nq))
+        v = rng.normal(scale=3.0, size=model.nv)
+        ref = sim._actuation(t, q, v)
+        got = sim._actuation_compiled(t, q, v)
+        for a, b in zip(got, ref):
+            np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
