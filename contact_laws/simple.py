@@ -39,6 +39,13 @@ The modes {stick, slide, separate} are found by an active-set iteration, each it
 dense linear solve for all wheels, warm-started from the last step's modes and slip directions
 (law state); should it cycle, projected Gauss–Seidel finishes the step.
 The normal force in the solve is implicit: ``F_n = k_n (z − h v_n⁺) − d_n v_n⁺``.
+
+Compiled path (``contact_laws._jit``): ``Coulomb.evaluate``/``advance`` run the same active set,
+linear systems and Gauss–Seidel fallback as loops compiled by Numba (``_coulomb_*`` kernels at
+the end of this module); the NumPy methods ``evaluate_numpy``/``advance_numpy`` are the
+reference, and the fallback when ``_jit.ENABLED`` is false.  The dense solve is Gaussian
+elimination with partial pivoting (LAPACK ``gesv``'s algorithm, so the two paths differ by
+round-off only).
 """
 from __future__ import annotations
 
@@ -47,6 +54,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import _jit
 from .base import ConstraintRows, ContactLaw, ContactProblem, LawOutput, check_range, param, register
 
 
@@ -62,6 +70,15 @@ class IdealRolling(ContactLaw):
         check_range("margin", self.margin, 0.0)
 
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
+        if not _jit.ENABLED:
+            return self.evaluate_numpy(problem, state)
+        depth = problem.depth if problem.depth is not None else problem.z
+        lam, mask, target, unilateral = _ideal_rolling_kernel(depth, problem.h, self.baumgarte,
+                                                              self.margin)
+        return LawOutput(lam_w=lam, rows=ConstraintRows(mask, target, unilateral))
+
+    def evaluate_numpy(self, problem: ContactProblem, state) -> LawOutput:
+        """:meth:`evaluate` in NumPy (the reference of ``_ideal_rolling_kernel``)."""
         nw = problem.nw
         depth = problem.depth if problem.depth is not None else problem.z
         engaged = depth > -self.margin
@@ -95,6 +112,15 @@ class ViscoElastic(ContactLaw):
         return np.zeros((nw, 2))  # m, tangential deflections δ_t, δ_l
 
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
+        if not _jit.ENABLED:
+            return self.evaluate_numpy(problem, state)
+        lam, G = _visco_elastic_kernel(problem.z, problem.u_c, problem.in_contact, state,
+                                       problem.h, self.k_t, self.k_l, self.k_n, self.d_t,
+                                       self.d_l, self.d_n)
+        return LawOutput(lam_w=lam, G=G)
+
+    def evaluate_numpy(self, problem: ContactProblem, state) -> LawOutput:
+        """:meth:`evaluate` in NumPy (the reference of ``_visco_elastic_kernel``)."""
         nw, h, u = problem.nw, problem.h, problem.u_c
         on = problem.in_contact
         k_T = np.array([self.k_t, self.k_l])
@@ -112,6 +138,12 @@ class ViscoElastic(ContactLaw):
         return LawOutput(lam_w=lam, G=G)
 
     def advance(self, problem, state, u_next, lam_applied):
+        if not _jit.ENABLED:
+            return self.advance_numpy(problem, state, u_next, lam_applied)
+        return _visco_elastic_advance_kernel(state, u_next, problem.in_contact, problem.h)
+
+    def advance_numpy(self, problem, state, u_next, lam_applied):
+        """:meth:`advance` in NumPy (the reference of ``_visco_elastic_advance_kernel``)."""
         delta = state + problem.h * u_next[:, :2]
         return np.where(problem.in_contact[:, None], delta, 0.0)
 
@@ -155,6 +187,14 @@ class Coulomb(ContactLaw):
         return 1.0 / (h * self.k_t + self.d_t)
 
     def advance(self, problem, state, u_next, lam_applied):
+        if not _jit.ENABLED:
+            return self.advance_numpy(problem, state, u_next, lam_applied)
+        delta, s_dir = _coulomb_advance_kernel(state.delta, u_next, lam_applied, problem.in_contact,
+                                               problem.h, self.mu, self.k_t)
+        return CoulombState(delta, s_dir)
+
+    def advance_numpy(self, problem, state, u_next, lam_applied):
+        """:meth:`advance` in NumPy (the reference of ``_coulomb_advance_kernel``)."""
         F_T = lam_applied[:, :2]
         # stick: the anchor stretches by h u_T; slide: it sits where the spring gives the cone force
         stuck = np.linalg.norm(F_T, axis=1) < self.mu * lam_applied[:, 2] * (1 - 1e-9)
@@ -167,11 +207,38 @@ class Coulomb(ContactLaw):
         return CoulombState(np.where(on, delta, 0.0), s_dir)
 
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
-        nw, h = problem.nw, problem.h
+        if not _jit.ENABLED:
+            return self.evaluate_numpy(problem, state)
+        in_contact = problem.in_contact
+        if not _any_true(in_contact):  # as the NumPy path: no Delassus build when nothing touches
+            return LawOutput(lam_w=np.zeros((problem.nw, 6)))
+        dyn = problem.dyn
+        lam, n_solves = _coulomb_evaluate_kernel(
+            dyn.delassus(), dyn.u_free(), problem.z, in_contact, state.delta, state.s_dir,
+            problem.h, self.mu, self.k_n, self.d_n, self.k_t, self.d_t, self.max_iter,
+            self.slip_tol, self.direction_tol)
+        if n_solves < 0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        return LawOutput(lam_w=lam)
+
+    def evaluate_numpy(self, problem: ContactProblem, state) -> LawOutput:
+        """:meth:`evaluate` in NumPy (the reference of ``_coulomb_evaluate_kernel``)."""
+        nw = problem.nw
         lam = np.zeros((nw, 6))
-        active = problem.in_contact.copy()
-        if not active.any():
+        if not problem.in_contact.any():
             return LawOutput(lam_w=lam)
+        x, active, _, _, _ = self.active_set_numpy(problem, state)
+        lam[:, :3] = np.where(active[:, None], x, 0.0)
+        return LawOutput(lam_w=lam)
+
+    def active_set_numpy(self, problem: ContactProblem, state):
+        """The active-set iteration of :meth:`evaluate_numpy`, with what it decided:
+        ``(x, active, mode, n_solves, fell_back)`` — forces (nw, 3), wheels in contact at the
+        end, modes (0 stick, 1 slide) of the last iteration, linear solves made, and whether
+        Gauss–Seidel finished the step (then ``active`` is ``in_contact`` and ``mode`` is the
+        last iteration's).  Needs at least one wheel in contact."""
+        nw, h = problem.nw, problem.h
+        active = problem.in_contact.copy()
         W = problem.dyn.delassus().reshape(nw, 6, nw, 6)[:, :3, :, :3]
         u0 = problem.dyn.u_free()[:, :3]
         z = problem.z
@@ -179,8 +246,10 @@ class Coulomb(ContactLaw):
         mode = (np.any(s_dir != 0.0, axis=1) & active).astype(int)  # 0 stick, 1 slide
         delta = state.delta
         x = np.zeros((nw, 3))
+        n_solves, fell_back = 0, False
         for _ in range(self.max_iter):
             x = self._solve(W, u0, z, h, active, mode, s_dir, delta)
+            n_solves += 1
             u = u0 + h * np.einsum("iajb,jb->ia", W, x)
             changed = False
             F_T = x[:, :2]
@@ -222,8 +291,19 @@ class Coulomb(ContactLaw):
         else:  # the active set cycled: finish with projected Gauss–Seidel from where it got to
             x = self._pgs(W, u0, z, h, problem.in_contact, x, delta)
             active = problem.in_contact
-        lam[:, :3] = np.where(active[:, None], x, 0.0)
-        return LawOutput(lam_w=lam)
+            fell_back = True
+        return x, active, mode, n_solves, fell_back
+
+    def active_set_compiled(self, problem: ContactProblem, state):
+        """:meth:`active_set_numpy` through the compiled kernel (same tuple; for the tests)."""
+        dyn = problem.dyn
+        x, active, mode, n_solves, fell_back = _coulomb_active_set_kernel(
+            dyn.delassus(), dyn.u_free(), problem.z, problem.in_contact, state.delta, state.s_dir,
+            problem.h, self.mu, self.k_n, self.d_n, self.k_t, self.d_t, self.max_iter,
+            self.slip_tol, self.direction_tol)
+        if n_solves < 0:
+            raise np.linalg.LinAlgError("Singular matrix")
+        return x, active, mode, n_solves, fell_back
 
     def _pgs(self, W, u0, z, h, active, x, delta, sweeps=200):
         """Block projected Gauss–Seidel over wheels: each wheel's (F_t, F_l, F_n) solves its own
@@ -283,3 +363,337 @@ class Null(ContactLaw):
 
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
         return LawOutput(lam_w=np.zeros((problem.nw, 6)))
+
+
+# --------------------------------------------------------------------- compiled kernels (Numba)
+# Loop-level twins of the NumPy methods above (module docstring): scalar arithmetic in the same
+# order where it matters, work arrays allocated once per call, status codes instead of raising.
+
+@_jit.njit
+def _ideal_rolling_kernel(depth, h, baumgarte, margin):
+    """``IdealRolling.evaluate_numpy``: lam_w (zero) and the rows' mask, target, unilateral."""
+    nw = depth.shape[0]
+    lam = np.zeros((nw, 6))
+    mask = np.zeros((nw, 6), dtype=np.bool_)
+    target = np.zeros((nw, 6))
+    unilateral = np.zeros((nw, 6), dtype=np.bool_)
+    for i in range(nw):
+        unilateral[i, 2] = True
+        if depth[i] > -margin:              # engaged: no slip, Baumgarte on the sinkage
+            mask[i, 0] = mask[i, 1] = mask[i, 2] = True
+            target[i, 2] = baumgarte * max(depth[i], 0.0) / h
+    return lam, mask, target, unilateral
+
+
+@_jit.njit
+def _visco_elastic_kernel(z, u_c, in_contact, delta, h, k_t, k_l, k_n, d_t, d_l, d_n):
+    """``ViscoElastic.evaluate_numpy``: lam_w (nw, 6) and G (nw, 6, 6)."""
+    nw = z.shape[0]
+    lam = np.zeros((nw, 6))
+    G = np.zeros((nw, 6, 6))
+    for i in range(nw):
+        if not in_contact[i]:
+            continue
+        F_n = k_n * z[i] - d_n * u_c[i, 2]
+        if F_n > 0.0:                       # pushes: the normal spring–damper is on
+            lam[i, 2] = F_n
+            G[i, 2, 2] = -(d_n + h * k_n)
+        lam[i, 0] = -k_t * delta[i, 0] - d_t * u_c[i, 0]
+        lam[i, 1] = -k_l * delta[i, 1] - d_l * u_c[i, 1]
+        G[i, 0, 0] = -(d_t + h * k_t)
+        G[i, 1, 1] = -(d_l + h * k_l)
+    return lam, G
+
+
+@_jit.njit
+def _visco_elastic_advance_kernel(delta, u_next, in_contact, h):
+    """``ViscoElastic.advance_numpy``: δ + h u_T in contact, 0 off the ground (m)."""
+    nw = delta.shape[0]
+    out = np.zeros((nw, 2))
+    for i in range(nw):
+        if in_contact[i]:
+            out[i, 0] = delta[i, 0] + h * u_next[i, 0]
+            out[i, 1] = delta[i, 1] + h * u_next[i, 1]
+    return out
+
+
+@_jit.njit
+def _any_true(b):
+    """``b.any()`` for a bool vector, in a third of its call time."""
+    for v in b:
+        if v:
+            return True
+    return False
+
+
+@_jit.njit
+def _lu_solve(K, rhs):
+    """In place: ``rhs ← K⁻¹ rhs`` by Gaussian elimination with partial pivoting (LAPACK
+    ``gesv``'s algorithm, as ``np.linalg.solve``), K overwritten.  False if a pivot is exactly
+    zero (``np.linalg.solve`` raises ``LinAlgError`` then)."""
+    n = rhs.shape[0]
+    for k in range(n):
+        p, big = k, abs(K[k, k])
+        for i in range(k + 1, n):
+            if abs(K[i, k]) > big:     # the first largest, as LAPACK's idamax
+                p, big = i, abs(K[i, k])
+        if big == 0.0:
+            return False
+        if p != k:
+            for j in range(k, n):
+                K[k, j], K[p, j] = K[p, j], K[k, j]
+            rhs[k], rhs[p] = rhs[p], rhs[k]
+        piv = K[k, k]
+        for i in range(k + 1, n):
+            m = K[i, k] / piv
+            if m != 0.0:               # the slide and off-ground rows are mostly zeros
+                for j in range(k + 1, n):
+                    K[i, j] -= m * K[k, j]
+                rhs[i] -= m * rhs[k]
+    for k in range(n - 1, -1, -1):
+        s = rhs[k]
+        for j in range(k + 1, n):
+            s -= K[k, j] * rhs[j]
+        rhs[k] = s / K[k, k]
+    return True
+
+
+@_jit.njit
+def _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, k_t, d_t, K, rhs):
+    """Fills ``K λ = rhs`` for (F_t, F_l, F_n) of all wheels given their modes; mirrors
+    ``Coulomb._solve`` (``Wf = h W`` on the translational rows, 3 nw × 3 nw)."""
+    nw = z.shape[0]
+    n = 3 * nw
+    cn = d_n + h * k_n
+    eps = 1.0 / (h * k_t + d_t)
+    K[:, :] = 0.0
+    rhs[:] = 0.0
+    for i in range(nw):
+        r0 = 3 * i
+        if not active[i]:                       # λ_i = 0
+            for a in range(3):
+                K[r0 + a, r0 + a] = 1.0
+            continue
+        for c in range(n):                      # normal: F_n + cn u_n = k_n z
+            K[r0 + 2, c] = cn * Wf[r0 + 2, c]
+        K[r0 + 2, r0 + 2] += 1.0
+        rhs[r0 + 2] = k_n * z[i] - cn * u_free[i, 2]
+        if mode[i] == 0:                        # stick: u_T + ε F_T = −ε k_t δ
+            for a in range(2):
+                for c in range(n):
+                    K[r0 + a, c] = Wf[r0 + a, c]
+                K[r0 + a, r0 + a] += eps
+                rhs[r0 + a] = -u_free[i, a] - eps * k_t * delta[i, a]
+        else:                                   # slide: F_T + μ F_n ŝ = 0
+            for a in range(2):
+                K[r0 + a, r0 + a] = 1.0
+                K[r0 + a, r0 + 2] = mu * s_dir[i, a]
+
+
+@_jit.njit
+def _coulomb_pgs(W, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, sweeps):
+    """In place on x (nw, 3): block projected Gauss–Seidel; mirrors ``Coulomb._pgs``.
+    False if a wheel's 2 × 2 tangential block is singular."""
+    nw = z.shape[0]
+    cn = d_n + h * k_n
+    eps = 1.0 / (h * k_t + d_t)
+    for i in range(nw):
+        if not in_contact[i]:
+            x[i, :] = 0.0
+    for _ in range(sweeps):
+        for i in range(nw):
+            if not in_contact[i]:
+                continue
+            r = 6 * i
+            u_n = 0.0
+            for j in range(nw):
+                for b in range(3):
+                    u_n += (h * W[r + 2, 6 * j + b]) * x[j, b]
+            u_n = u_free[i, 2] + u_n
+            W22, W20, W21 = h * W[r + 2, r + 2], h * W[r + 2, r], h * W[r + 2, r + 1]
+            u_n_rest = u_n - W22 * x[i, 2] - (W20 * x[i, 0] + W21 * x[i, 1])
+            F_n = (k_n * z[i] - cn * u_n_rest) / (1.0 + cn * W22)
+            x[i, 2] = F_n if F_n > 0.0 else 0.0          # Python's max(0.0, F_n)
+            u_t = 0.0
+            u_l = 0.0
+            for j in range(nw):
+                for b in range(3):
+                    u_t += (h * W[r, 6 * j + b]) * x[j, b]
+                    u_l += (h * W[r + 1, 6 * j + b]) * x[j, b]
+            u_t = u_free[i, 0] + u_t
+            u_l = u_free[i, 1] + u_l
+            # (W_TT + ε I) y = u_T + ε (F_T + k_t δ), 2 × 2 with partial pivoting
+            a00, a01 = h * W[r, r] + eps, h * W[r, r + 1]
+            a10, a11 = h * W[r + 1, r], h * W[r + 1, r + 1] + eps
+            b0 = u_t + eps * (x[i, 0] + k_t * delta[i, 0])
+            b1 = u_l + eps * (x[i, 1] + k_t * delta[i, 1])
+            if abs(a10) > abs(a00):
+                a00, a01, a10, a11 = a10, a11, a00, a01
+                b0, b1 = b1, b0
+            if a00 == 0.0:
+                return False
+            m = a10 / a00
+            a11 -= m * a01
+            if a11 == 0.0:
+                return False
+            y1 = (b1 - m * b0) / a11
+            y0 = (b0 - a01 * y1) / a00
+            F_t = x[i, 0] - y0
+            F_l = x[i, 1] - y1
+            nF = np.sqrt(F_t * F_t + F_l * F_l)
+            lim = mu * x[i, 2]
+            if nF <= lim:
+                x[i, 0], x[i, 1] = F_t, F_l
+            else:
+                x[i, 0], x[i, 1] = F_t * (lim / nF), F_l * (lim / nF)
+    return True
+
+
+@_jit.njit
+def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t,
+                     max_iter, slip_tol, direction_tol, x, active, mode):
+    """The active set of ``Coulomb.active_set_numpy``: fills x (nw, 3), active, mode (in place;
+    s_dir is the caller's work copy of the state's slip directions, updated) and returns
+    ``(n_solves, fell_back)``; ``n_solves = −1`` for a singular system."""
+    nw = z.shape[0]
+    n = 3 * nw
+    Wf = np.empty((n, n))                       # h W on the translational rows
+    for i in range(nw):
+        for a in range(3):
+            for j in range(nw):
+                for b in range(3):
+                    Wf[3 * i + a, 3 * j + b] = h * W[6 * i + a, 6 * j + b]
+    K = np.empty((n, n))
+    rhs = np.empty(n)
+    u_T = np.empty((nw, 2))
+    for i in range(nw):
+        active[i] = in_contact[i]
+        mode[i] = 1 if active[i] and (s_dir[i, 0] != 0.0 or s_dir[i, 1] != 0.0) else 0
+    x[:, :] = 0.0
+    n_solves = 0
+    for _ in range(max_iter):
+        _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, k_t, d_t,
+                        K, rhs)
+        if not _lu_solve(K, rhs):
+            return -1, False
+        n_solves += 1
+        for i in range(nw):
+            for a in range(3):
+                x[i, a] = rhs[3 * i + a]
+        sep = False
+        for i in range(nw):
+            if active[i] and x[i, 2] < 0.0:
+                sep = True
+        if sep:
+            for i in range(nw):
+                if active[i] and x[i, 2] < 0.0:
+                    active[i] = False
+            continue
+        for i in range(nw):                     # u_T = u_free + h W λ
+            for a in range(2):
+                acc = 0.0
+                for j in range(nw):
+                    for b in range(3):
+                        acc += W[6 * i + a, 6 * j + b] * x[j, b]
+                u_T[i, a] = u_free[i, a] + h * acc
+        changed = False
+        for i in range(nw):
+            if not active[i]:
+                continue
+            F_t, F_l = x[i, 0], x[i, 1]
+            norm_F = np.sqrt(F_t * F_t + F_l * F_l)
+            if mode[i] == 0:
+                if norm_F > mu * x[i, 2] * (1 + 1e-12) + 1e-12:    # leaves the cone: slide
+                    s_dir[i, 0] = -F_t / norm_F
+                    s_dir[i, 1] = -F_l / norm_F
+                    mode[i] = 1
+                    changed = True
+                continue
+            ut, ul = u_T[i, 0], u_T[i, 1]
+            norm_u = np.sqrt(ut * ut + ul * ul)
+            if not norm_u > slip_tol:             # at the stick–slip boundary: accepted
+                continue
+            if ut * s_dir[i, 0] + ul * s_dir[i, 1] < 0.0:       # slip reversed: stick
+                mode[i] = 0
+                changed = True
+                continue
+            if norm_u > 1e-14:
+                nd0, nd1 = ut / max(norm_u, 1e-300), ul / max(norm_u, 1e-300)
+            else:
+                nd0, nd1 = s_dir[i, 0], s_dir[i, 1]
+            d0, d1 = nd0 - s_dir[i, 0], nd1 - s_dir[i, 1]
+            if np.sqrt(d0 * d0 + d1 * d1) > direction_tol:     # turning: half a step
+                m0, m1 = s_dir[i, 0] + nd0, s_dir[i, 1] + nd1
+                norm_mid = np.sqrt(m0 * m0 + m1 * m1)
+                if norm_mid > 1e-9:
+                    s_dir[i, 0] = m0 / max(norm_mid, 1e-300)
+                    s_dir[i, 1] = m1 / max(norm_mid, 1e-300)
+                else:
+                    s_dir[i, 0], s_dir[i, 1] = nd0, nd1
+                changed = True
+        if not changed:
+            return n_solves, False
+    if not _coulomb_pgs(W, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, 200):
+        return -1, True
+    for i in range(nw):
+        active[i] = in_contact[i]
+    return n_solves, True
+
+
+@_jit.njit
+def _coulomb_evaluate_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t,
+                             max_iter, slip_tol, direction_tol):
+    """``Coulomb.evaluate_numpy``'s lam_w (nw, 6) with at least one wheel in contact, and the
+    number of linear solves (−1: singular system)."""
+    nw = z.shape[0]
+    x = np.empty((nw, 3))
+    active = np.empty(nw, dtype=np.bool_)
+    mode = np.empty(nw, dtype=np.int64)
+    n_solves, _ = _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir.copy(), h, mu, k_n,
+                                   d_n, k_t, d_t, max_iter, slip_tol, direction_tol, x, active,
+                                   mode)
+    lam = np.zeros((nw, 6))
+    for i in range(nw):
+        if active[i]:
+            for a in range(3):
+                lam[i, a] = x[i, a]
+    return lam, n_solves
+
+
+@_jit.njit
+def _coulomb_active_set_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t,
+                               d_t, max_iter, slip_tol, direction_tol):
+    """``Coulomb.active_set_numpy``'s ``(x, active, mode, n_solves, fell_back)``."""
+    nw = z.shape[0]
+    x = np.empty((nw, 3))
+    active = np.empty(nw, dtype=np.bool_)
+    mode = np.empty(nw, dtype=np.int64)
+    n_solves, fell_back = _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir.copy(), h, mu,
+                                           k_n, d_n, k_t, d_t, max_iter, slip_tol,
+                                           direction_tol, x, active, mode)
+    return x, active, mode, n_solves, fell_back
+
+
+@_jit.njit
+def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
+    """``Coulomb.advance_numpy``: the new anchor deflection δ and slip direction ŝ (nw, 2)."""
+    nw = delta.shape[0]
+    delta_new = np.zeros((nw, 2))
+    s_dir = np.zeros((nw, 2))
+    for i in range(nw):
+        if not in_contact[i]:
+            continue
+        F_t, F_l = lam_applied[i, 0], lam_applied[i, 1]
+        stuck = np.sqrt(F_t * F_t + F_l * F_l) < mu * lam_applied[i, 2] * (1 - 1e-9)
+        ut, ul = u_next[i, 0], u_next[i, 1]
+        if stuck:       # the anchor stretches by h u_T
+            delta_new[i, 0] = delta[i, 0] + h * ut
+            delta_new[i, 1] = delta[i, 1] + h * ul
+        else:           # it sits where the spring gives the cone force
+            delta_new[i, 0] = -F_t / k_t
+            delta_new[i, 1] = -F_l / k_t
+            norm_u = np.sqrt(ut * ut + ul * ul)
+            if norm_u > 1e-14:
+                s_dir[i, 0] = ut / max(norm_u, 1e-300)
+                s_dir[i, 1] = ul / max(norm_u, 1e-300)
+    return delta_new, s_dir
