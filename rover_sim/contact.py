@@ -20,12 +20,18 @@ enters the dynamics as ``A_wᵀ lam_w``.
 """
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
+from contact_laws import _jit
+from contact_laws._jit import njit
 from contact_laws.kinematics import SLIP_EPS
 
+from ._fk import (F_A, K_IV, K_KIND, N_FLOAT, N_INT, PRISMATIC, REVOLUTE, REVOLUTE_UNBOUNDED,
+                  KinematicChain, UnsupportedJoint, fk_placements)
 from .model import RoverData, RoverModel
 from .terrain import Terrain
 
@@ -117,6 +123,56 @@ class WheelContact:
             H0 = terrain.height(np.zeros(nw), np.zeros(nw))
             H0.flags.writeable = False
             self._H_const = H0
+        self._compiled = False
+        if _jit.ENABLED and nw:
+            self._prepare_compiled(terrain)
+
+    def _prepare_compiled(self, terrain: Terrain) -> None:
+        """Constant tables ``ti``, ``tf`` of the compiled path (layout above :func:`_fill`)."""
+        from .terrain import Flat, Slope
+
+        pm, nw, nv = self.model.pin_model, len(self._ids), self.model.nv
+        try:
+            self._chain = KinematicChain(pm, self._ids)
+            ci, cf, slot = self._chain.ci, self._chain.cf, self._chain.slot
+        except UnsupportedJoint as exc:  # placements from data.oMi instead; still compiled
+            warnings.warn(f"{exc}; WheelContact reads data.oMi instead (slower)", stacklevel=3)
+            self._chain = None
+            ci, cf, slot = np.zeros((0, N_INT), np.int64), np.zeros((0, N_FLOAT)), np.arange(nw)
+        nc = ci.shape[0]
+        ti = np.zeros((1 + nc + nw, max(N_INT, WI_MASK + nv)), dtype=np.int64)
+        tf = np.zeros((nc + nw + 1, max(N_FLOAT, WF_N)))
+        ti[0, :2] = nc, nw
+        ti[1:1 + nc, :N_INT] = ci
+        tf[:nc, :N_FLOAT] = cf
+        for i in range(nw):
+            wi, wf = ti[1 + nc + i], tf[nc + i]
+            wi[WI_SLOT] = slot[i]
+            wi[WI_MASK:WI_MASK + nv] = self._support[i]
+            wf[WF_PO:WF_PO + 3] = self._J_p_O[i]
+            wf[WF_AX:WF_AX + 3] = self._J_axis[i]
+            wf[WF_R] = self.r[i]
+            if self._chain is not None:  # the wheel joint's own column of data.J checks q
+                kind = ci[slot[i], K_KIND]
+                wi[WI_CHECK] = (_CHECK_REVOLUTE if kind in (REVOLUTE, REVOLUTE_UNBOUNDED)
+                                else _CHECK_PRISMATIC if kind == PRISMATIC else _CHECK_NONE)
+                wi[WI_IV] = ci[slot[i], K_IV]
+                wf[WF_E:WF_E + 3] = cf[slot[i], F_A:F_A + 3]
+        self._plane = type(terrain) in (Flat, Slope)
+        if self._plane:  # H = z0 + gx x + gy y, the arithmetic of Slope.height (Flat: gx = gy = 0)
+            gx, gy = terrain.gradient(np.zeros(1), np.zeros(1))
+            tf[nc + nw, WP_N0:WP_N0 + 3] = self._n_const[0]
+            tf[nc + nw, WP_Z0:WP_GY + 1] = terrain.z0, gx[0], gy[0]
+        # left writeable: Numba's dispatcher takes read-only arrays ~0.04 µs slower each
+        self._ti, self._tf, self._slot, self._n_slot = ti, tf, slot, int(slot.max()) + 1
+        self._fk_plane = self._plane and self._chain is not None
+        self._nw, self._pd, self._Jw = nw, None, None
+        sizes = [6 * nw * nv, 6 * nw, 9 * nw, 3 * nw, 3 * nw] + [nw] * len(_SCALARS)
+        ends = np.cumsum(sizes)
+        self._slices = tuple(slice(int(e - n), int(e)) for n, e in zip(sizes, ends))
+        self._shapes = ((6 * nw, nv), (nw, 6), (nw, 3, 3), (nw, 3))
+        self._n_out = int(ends[-1])
+        self._compiled = True
 
     def _homogeneous(self, data: RoverData) -> np.ndarray:
         oMi = data.pin_data.oMi
@@ -144,7 +200,61 @@ class WheelContact:
         J_O[:, 3:] = Jw[3:] * self._support[:, None, :]
         return W_p_O, axle, J_O
 
-    def compute(self, data: RoverData, v: np.ndarray) -> ContactState:
+    def compute(self, data: RoverData, v: np.ndarray, q: np.ndarray | None = None) -> ContactState:
+        """The contact quantities at the (q, v) of the last ``data.compute(q, v)``.
+
+        ``q``, optional, is that same configuration: the compiled path then computes the wheel
+        placements from it (:mod:`rover_sim._fk`) instead of reading ``data.oMi`` (≈ 4 µs of
+        Python objects); a q that does not match ``data`` (checked on the wheel joints' columns of
+        ``data.J``) raises ``ValueError``.  The NumPy path ignores it.  Every call returns new
+        arrays (a caller may keep a :class:`ContactState`)."""
+        if not self._compiled:
+            return self._compute_numpy(data, v)
+        pd = data.pin_data
+        if pd is not self._pd:  # data.J is a view of Pinocchio's storage, fixed for one Data
+            self._pd, self._Jw = pd, pd.J
+        out = np.empty(self._n_out)
+        inc = np.empty(self._nw, np.bool_)
+        if q is not None and self._fk_plane:
+            err = _contact_q_plane(q, v, self._Jw, self._ti, self._tf, out, inc)
+        else:
+            err = self._compute_placed(data, v, q, out, inc)
+        if err > _Q_TOL:
+            raise ValueError(f"WheelContact.compute: q is not the configuration of the last "
+                             f"data.compute(q, v) (wheel joint columns of data.J off by {err:.1e})")
+        return self._state(out, inc)
+
+    def _compute_placed(self, data: RoverData, v: np.ndarray, q, out, inc) -> float:
+        """Compiled geometry from placements given to the kernel: from ``_fk`` with q and a
+        compiled chain, from ``data.oMi`` otherwise; the terrain asked in Python unless a plane."""
+        if q is not None and self._chain is not None:
+            R_all, p_all = self._chain.all_placements(q)
+        else:
+            H = self._homogeneous(data)
+            R_all, p_all = np.empty((self._n_slot, 3, 3)), np.empty((self._n_slot, 3))
+            R_all[self._slot], p_all[self._slot] = H[:, :3, :3], H[:, :3, 3]
+        if self._plane:
+            n_w, H_w = _NO_N, _NO_H
+        else:
+            R, p = R_all[self._slot], p_all[self._slot]
+            W_p_O = p + (R @ self._J_p_O[:, :, None])[:, :, 0]
+            x, y = W_p_O[:, 0], W_p_O[:, 1]
+            n_w = np.ascontiguousarray(self.terrain.normal(x, y), dtype=float)
+            H_w = np.ascontiguousarray(self.terrain.height(x, y), dtype=float)
+        return _contact_placed(R_all, p_all, n_w, H_w, self._plane, v, self._Jw, self._ti,
+                               self._tf, out, inc)
+
+    def _state(self, out: np.ndarray, inc: np.ndarray) -> ContactState:
+        """The fields as views of the kernel's buffer (layout above :func:`_fill`); positional
+        arguments, in the order of the fields (half the cost of keywords)."""
+        s, (sh_A, sh_u, sh_R, sh_p) = self._slices, self._shapes
+        return ContactState(
+            out[s[3]].reshape(sh_p), out[s[4]].reshape(sh_p), out[s[2]].reshape(sh_R),
+            out[s[5]], out[s[6]], inc, out[s[0]].reshape(sh_A), out[s[1]].reshape(sh_u),
+            out[s[7]], out[s[8]], out[s[9]], out[s[10]], out[s[11]], out[s[12]])
+
+    def _compute_numpy(self, data: RoverData, v: np.ndarray) -> ContactState:
+        """The vectorised NumPy reference (and the path without Numba)."""
         nw, nv = len(self._ids), self.model.nv
         W_p_O, axle = self._placements(data)
         x, y = W_p_O[:, 0], W_p_O[:, 1]
@@ -200,3 +310,177 @@ def _slip_ratio(v: np.ndarray, r_omega: np.ndarray) -> np.ndarray:
 def _slip_angle(v_t: np.ndarray, v_l: np.ndarray) -> np.ndarray:
     """:func:`contact_laws.kinematics.slip_angle` (same arithmetic) for float arrays."""
     return np.arctan2(v_l, np.sqrt(v_t * v_t + _EPS2))
+
+
+# ------------------------------------------------------------------------------ compiled path
+# The compiled path computes what _compute_numpy computes, one wheel at a time in plain loops,
+# into one new flat buffer per call: A_w (6 nw × nv), u_c (nw × 6), W_R_C (nw × 3 × 3), W_p_O,
+# W_p_C (nw × 3), then the per-wheel scalars in the order of _SCALARS; in_contact is a separate
+# bool array.  WheelContact._state returns the fields as views of that buffer.
+#
+# Constants travel in two tables (every argument of a compiled call costs ~0.06 µs to dispatch):
+# ``ti`` int64: row 0 = (nc, nw), rows 1 … nc the chain of rover_sim._fk (columns K_*), then one
+# row per wheel (columns WI_*); ``tf`` float64: rows 0 … nc − 1 the chain (columns F_*), then one
+# row per wheel (columns WF_*), then the plane (columns WP_*).
+_SCALARS = ("depth", "z", "omega", "v_x", "v_y", "v_z", "slip", "slip_angle")
+# wheel rows of ti: chain row of the wheel joint, kind of q check, the wheel joint's column of v,
+# then the support mask (1 on the columns of v that move the wheel)
+WI_SLOT, WI_CHECK, WI_IV, WI_MASK = 0, 1, 2, 3
+_CHECK_NONE, _CHECK_REVOLUTE, _CHECK_PRISMATIC = 0, 1, 2
+# wheel rows of tf: J_p_O (m), J_axis, r (m), the joint axis e in the joint frame
+WF_PO, WF_AX, WF_R, WF_E, WF_N = 0, 3, 6, 7, 10
+# plane row of tf: normal n0, and H = z0 + gx x + gy y (m)
+WP_N0, WP_Z0, WP_GX, WP_GY = 0, 3, 4, 5
+# ‖data.J column − the one q implies‖∞ / (1 + ‖p‖∞) above this: q is not data's (round-off ~1e-15)
+_Q_TOL = 1e-9
+_NO_N = np.zeros((0, 3))
+_NO_H = np.zeros(0)
+
+
+@njit
+def _fill(R_all, p_all, n_w, H_w, plane, ti, tf, v, J, out, inc):
+    """Mirrors :meth:`WheelContact._compute_numpy` wheel by wheel; returns the q-check residual.
+
+    ``R_all, p_all``: joint placements, rows as the chain (``WI_SLOT``); ``n_w, H_w``: normal
+    and height under each wheel centre, unless ``plane`` (then the plane row of ``tf``).  Per
+    wheel: O = p + R J_p_O, a = R J_axis, t = unit(a × n) (e_x if ‖a × n‖ ≤ 1e-9), l = n × t,
+    C = O − r n, depth = (S − C)·n with S = (x_O, y_O, H); each supporting column c of
+    J = [J_v; J_ω] gives A_w = [R_Cᵀ (J_v − C × J_ω); R_Cᵀ J_ω], the others 0; u_c = A_w v over
+    the supporting columns, then v_x, v_y and the slips as :func:`_slip_ratio`, :func:`_slip_angle`.
+    Plain indexing throughout: an array view in the loop costs a reference count update."""
+    nc, nw, nv = ti[0, 0], ti[0, 1], J.shape[1]
+    o_u = 6 * nw * nv
+    o_R = o_u + 6 * nw
+    o_O = o_R + 9 * nw
+    o_C = o_O + 3 * nw
+    o_S = o_C + 3 * nw
+    pl = nc + nw
+    err = 0.0
+    for i in range(nw):
+        wi, wf = 1 + nc + i, nc + i
+        s = ti[wi, WI_SLOT]
+        R00, R01, R02 = R_all[s, 0, 0], R_all[s, 0, 1], R_all[s, 0, 2]
+        R10, R11, R12 = R_all[s, 1, 0], R_all[s, 1, 1], R_all[s, 1, 2]
+        R20, R21, R22 = R_all[s, 2, 0], R_all[s, 2, 1], R_all[s, 2, 2]
+        p0, p1, p2 = p_all[s, 0], p_all[s, 1], p_all[s, 2]
+        j0, j1, j2 = tf[wf, WF_PO], tf[wf, WF_PO + 1], tf[wf, WF_PO + 2]
+        e0, e1, e2 = tf[wf, WF_AX], tf[wf, WF_AX + 1], tf[wf, WF_AX + 2]
+        r = tf[wf, WF_R]
+        Ox = p0 + (R00 * j0 + R01 * j1 + R02 * j2)
+        Oy = p1 + (R10 * j0 + R11 * j1 + R12 * j2)
+        Oz = p2 + (R20 * j0 + R21 * j1 + R22 * j2)
+        ax = R00 * e0 + R01 * e1 + R02 * e2
+        ay = R10 * e0 + R11 * e1 + R12 * e2
+        az = R20 * e0 + R21 * e1 + R22 * e2
+        if plane:
+            nx, ny, nz = tf[pl, WP_N0], tf[pl, WP_N0 + 1], tf[pl, WP_N0 + 2]
+            H = tf[pl, WP_Z0] + tf[pl, WP_GX] * Ox + tf[pl, WP_GY] * Oy
+        else:
+            nx, ny, nz = n_w[i, 0], n_w[i, 1], n_w[i, 2]
+            H = H_w[i]
+        # frame C = (t, l, n), the columns of W_R_C
+        tx, ty, tz = ay * nz - az * ny, az * nx - ax * nz, ax * ny - ay * nx
+        norm_t = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if norm_t > 1e-9:
+            tx, ty, tz = tx / norm_t, ty / norm_t, tz / norm_t
+        else:  # an axle along the normal has no rolling direction; keep x
+            tx, ty, tz = 1.0, 0.0, 0.0
+        lx, ly, lz = ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx
+        b = o_R + 9 * i
+        out[b], out[b + 1], out[b + 2] = tx, lx, nx
+        out[b + 3], out[b + 4], out[b + 5] = ty, ly, ny
+        out[b + 6], out[b + 7], out[b + 8] = tz, lz, nz
+        Cx, Cy, Cz = Ox - r * nx, Oy - r * ny, Oz - r * nz
+        b = o_O + 3 * i
+        out[b], out[b + 1], out[b + 2] = Ox, Oy, Oz
+        b = o_C + 3 * i
+        out[b], out[b + 1], out[b + 2] = Cx, Cy, Cz
+        depth = (H - Cz) * nz - ((Cx - Ox) * nx + (Cy - Oy) * ny)
+        # the wheel's six rows of A_w, and u_c = A_w v
+        u0 = u1 = u2 = u3 = u4 = u5 = 0.0
+        row = 6 * i * nv
+        for c in range(nv):
+            if ti[wi, WI_MASK + c] == 0:
+                for k in range(6):
+                    out[row + k * nv + c] = 0.0
+                continue
+            wx, wy, wz = J[3, c], J[4, c], J[5, c]
+            Lx = J[0, c] - (Cy * wz - Cz * wy)     # J_v − C × J_ω: velocity of the point at C
+            Ly = J[1, c] - (Cz * wx - Cx * wz)
+            Lz = J[2, c] - (Cx * wy - Cy * wx)
+            a0 = tx * Lx + ty * Ly + tz * Lz
+            a1 = lx * Lx + ly * Ly + lz * Lz
+            a2 = nx * Lx + ny * Ly + nz * Lz
+            a3 = tx * wx + ty * wy + tz * wz
+            a4 = lx * wx + ly * wy + lz * wz
+            a5 = nx * wx + ny * wy + nz * wz
+            out[row + c] = a0
+            out[row + nv + c] = a1
+            out[row + 2 * nv + c] = a2
+            out[row + 3 * nv + c] = a3
+            out[row + 4 * nv + c] = a4
+            out[row + 5 * nv + c] = a5
+            vc = v[c]
+            u0 += a0 * vc
+            u1 += a1 * vc
+            u2 += a2 * vc
+            u3 += a3 * vc
+            u4 += a4 * vc
+            u5 += a5 * vc
+        b = o_u + 6 * i
+        out[b], out[b + 1], out[b + 2], out[b + 3], out[b + 4], out[b + 5] = u0, u1, u2, u3, u4, u5
+        # centre velocity in C (v_O = v_C + ω × r n) and the slips
+        v_x = u0 + r * u4
+        v_y = u1 - r * u3
+        r_omega = r * u4
+        D = r_omega if abs(r_omega) >= abs(v_x) else v_x
+        slip = (r_omega - v_x) * D / (D * D + _EPS2)
+        if slip > 1.0:
+            slip = 1.0
+        elif slip < -1.0:
+            slip = -1.0
+        out[o_S + i] = depth
+        out[o_S + nw + i] = 0.0 if depth <= 0.0 else depth  # max(depth, 0), NaN stays NaN
+        out[o_S + 2 * nw + i] = u4
+        out[o_S + 3 * nw + i] = v_x
+        out[o_S + 4 * nw + i] = v_y
+        out[o_S + 5 * nw + i] = u2
+        out[o_S + 6 * nw + i] = slip
+        out[o_S + 7 * nw + i] = math.atan2(v_y, math.sqrt(v_x * v_x + _EPS2))
+        inc[i] = depth > 0.0
+        # q check: data.J's column of the wheel joint against [p × a; a] (revolute, a = R e) or
+        # [a; 0] (prismatic) from the placement
+        kind = ti[wi, WI_CHECK]
+        if kind != _CHECK_NONE:
+            c = ti[wi, WI_IV]
+            e0, e1, e2 = tf[wf, WF_E], tf[wf, WF_E + 1], tf[wf, WF_E + 2]
+            bx = R00 * e0 + R01 * e1 + R02 * e2
+            by = R10 * e0 + R11 * e1 + R12 * e2
+            bz = R20 * e0 + R21 * e1 + R22 * e2
+            if kind == _CHECK_REVOLUTE:
+                c0, c1, c2, c3, c4, c5 = p1 * bz - p2 * by, p2 * bx - p0 * bz, p0 * by - p1 * bx, bx, by, bz
+            else:
+                c0, c1, c2, c3, c4, c5 = bx, by, bz, 0.0, 0.0, 0.0
+            e = max(abs(J[0, c] - c0), abs(J[1, c] - c1), abs(J[2, c] - c2),
+                    abs(J[3, c] - c3), abs(J[4, c] - c4), abs(J[5, c] - c5))
+            e /= 1.0 + max(abs(p0), abs(p1), abs(p2))
+            if e > err:  # NaN (a NaN q) is no mismatch: the NaN fields tell, as in the NumPy path
+                err = e
+    return err
+
+
+@njit
+def _contact_q_plane(q, v, J, ti, tf, out, inc):
+    """Forward kinematics from q (:func:`rover_sim._fk.fk_placements`) and :func:`_fill` on a
+    plane, in one call."""
+    nc = ti[0, 0]
+    R_all = np.empty((nc, 3, 3))
+    p_all = np.empty((nc, 3))
+    fk_placements(q, ti[1:1 + nc, :N_INT], tf[:nc, :N_FLOAT], R_all, p_all)
+    return _fill(R_all, p_all, np.empty((0, 3)), np.empty(0), True, ti, tf, v, J, out, inc)
+
+
+@njit
+def _contact_placed(R_all, p_all, n_w, H_w, plane, v, J, ti, tf, out, inc):
+    """:func:`_fill` from placements computed outside (``data.oMi`` or the FK kernel)."""
+    return _fill(R_all, p_all, n_w, H_w, plane, ti, tf, v, J, out, inc)
