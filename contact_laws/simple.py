@@ -491,9 +491,10 @@ def _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, 
 
 
 @_jit.njit
-def _coulomb_pgs(W, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, sweeps):
-    """In place on x (nw, 3): block projected Gauss–Seidel; mirrors ``Coulomb._pgs``.
-    False if a wheel's 2 × 2 tangential block is singular."""
+def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, sweeps):
+    """In place on x (nw, 3): block projected Gauss–Seidel; mirrors ``Coulomb._pgs``
+    (``Wf = h W`` on the translational rows, 3 nw × 3 nw, as its ``hW``).  False if a wheel's
+    2 × 2 tangential block is singular."""
     nw = z.shape[0]
     cn = d_n + h * k_n
     eps = 1.0 / (h * k_t + d_t)
@@ -504,13 +505,13 @@ def _coulomb_pgs(W, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, 
         for i in range(nw):
             if not in_contact[i]:
                 continue
-            r = 6 * i
+            r = 3 * i
             u_n = 0.0
             for j in range(nw):
                 for b in range(3):
-                    u_n += (h * W[r + 2, 6 * j + b]) * x[j, b]
+                    u_n += Wf[r + 2, 3 * j + b] * x[j, b]
             u_n = u_free[i, 2] + u_n
-            W22, W20, W21 = h * W[r + 2, r + 2], h * W[r + 2, r], h * W[r + 2, r + 1]
+            W22, W20, W21 = Wf[r + 2, r + 2], Wf[r + 2, r], Wf[r + 2, r + 1]
             u_n_rest = u_n - W22 * x[i, 2] - (W20 * x[i, 0] + W21 * x[i, 1])
             F_n = (k_n * z[i] - cn * u_n_rest) / (1.0 + cn * W22)
             x[i, 2] = F_n if F_n > 0.0 else 0.0          # Python's max(0.0, F_n)
@@ -518,13 +519,13 @@ def _coulomb_pgs(W, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, 
             u_l = 0.0
             for j in range(nw):
                 for b in range(3):
-                    u_t += (h * W[r, 6 * j + b]) * x[j, b]
-                    u_l += (h * W[r + 1, 6 * j + b]) * x[j, b]
+                    u_t += Wf[r, 3 * j + b] * x[j, b]
+                    u_l += Wf[r + 1, 3 * j + b] * x[j, b]
             u_t = u_free[i, 0] + u_t
             u_l = u_free[i, 1] + u_l
             # (W_TT + ε I) y = u_T + ε (F_T + k_t δ), 2 × 2 with partial pivoting
-            a00, a01 = h * W[r, r] + eps, h * W[r, r + 1]
-            a10, a11 = h * W[r + 1, r], h * W[r + 1, r + 1] + eps
+            a00, a01 = Wf[r, r] + eps, Wf[r, r + 1]
+            a10, a11 = Wf[r + 1, r], Wf[r + 1, r + 1] + eps
             b0 = u_t + eps * (x[i, 0] + k_t * delta[i, 0])
             b1 = u_l + eps * (x[i, 1] + k_t * delta[i, 1])
             if abs(a10) > abs(a00):
@@ -633,7 +634,7 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                 changed = True
         if not changed:
             return n_solves, False
-    if not _coulomb_pgs(W, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, 200):
+    if not _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, 200):
         return -1, True
     for i in range(nw):
         active[i] = in_contact[i]
