@@ -1,26 +1,47 @@
-"""Cost of one step (evaluate + advance) of the elastoplastic law for six wheels, against bekker.
+"""Cost of one step (evaluate + advance) of the elastoplastic law for six wheels: compiled vs NumPy.
 
-    PYTHONPATH=. python benchmarks/bench_elastoplastic.py [--steps N] [--repeat R]
+    PYTHONPATH=. python benchmarks/bench_elastoplastic.py [--steps N] [--repeat R] [--no-compile]
+                                                          [--whole-step]
 
-Six wheels rolling at 0.2 m/s and 30 % slip on dry sand, sunk 35 mm, a slow vertical oscillation so
-that the state keeps changing (loading, unloading, remoulding), h = 1 ms.  Prints the machine, the
-median over R repeats of the mean time per step, and the ratio (issue 5 aims at ≤ 5× bekker).
-Never a timed assertion in the tests (DESIGN §2).
+1. Synthetic: six wheels rolling at 0.2 m/s and 30 % slip on dry sand, sunk 35 mm, a slow vertical
+   oscillation so that the state keeps changing (loading, unloading, remoulding), h = 1 ms; the
+   ``bekker`` law on the same problems for reference.
+2. Recorded: the ContactProblems of a real run (rocker–bogie, scenarios/rocker_bogie_flat_sand.toml
+   with ``--law elastoplastic``, t = 1.0–1.6 s: driving, 22–26 mm sinkage), replayed open loop.
+3. Numba compile time of the two kernels: the first evaluate + advance in a fresh process with an
+   empty cache (``NUMBA_CACHE_DIR`` a new temporary directory), and with the cache written by it.
+4. ``--whole-step``: the whole simulator step of that scenario (``run_benchmarks.bench_step``),
+   with the law phase from the integrator's timing hook, compiled and with ``ROVER_SIM_JIT=0``.
+
+Times are per step: the minimum over R repeats of the mean over N steps, wall clock and thread CPU
+time (less sensitive to other processes; the machine is shared, so the load is printed).  The
+compiled path is the default (``contact_laws._jit.ENABLED``); the NumPy path is the law's
+``evaluate_numpy`` / ``advance_numpy``, its reference.  Never a timed assertion in the tests
+(DESIGN §2).
 """
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from contact_laws import make_law
-from contact_laws.base import ContactProblem
-from contact_laws.kinematics import slip_ratio
-from contact_laws.soil import get_soil
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 
+from contact_laws import _jit, make_law  # noqa: E402
+from contact_laws.base import ContactProblem  # noqa: E402
+from contact_laws.kinematics import slip_ratio  # noqa: E402
+from contact_laws.soil import get_soil  # noqa: E402
 
-from machine import machine_block  # noqa: E402  (benchmarks/machine.py)
+from machine import load, machine_block  # noqa: E402  (benchmarks/machine.py)
+
+FLAT = ROOT / "scenarios" / "rocker_bogie_flat_sand.toml"
 
 
 def machine() -> str:
@@ -39,34 +60,179 @@ def problem(k: int, h: float, nw: int = 6) -> ContactProblem:
                           slip=slip_ratio(v_x, r * omega), slip_angle=np.zeros(nw))
 
 
-def bench(name: str, steps: int, repeat: int, h: float = 1e-3) -> float:
-    law = make_law(name, {}, get_soil("dry_sand"))
-    problems = [problem(k, h) for k in range(steps)]
-    times = []
+class _Recorder:
+    """Wraps a simulator's law: records (problem, u_next) of the steps it sees."""
+
+    def __init__(self, law):
+        self.law, self.steps, self.on = law, [], False
+
+    def __getattr__(self, name):
+        return getattr(self.law, name)
+
+    def evaluate(self, P, S):
+        return self.law.evaluate(P, S)
+
+    def advance(self, P, S, u_next, lam):
+        new = self.law.advance(P, S, u_next, lam)
+        if self.on:
+            self.steps.append((P, np.array(u_next, copy=True)))
+            if len(self.steps) == 1:
+                self.first_state = S
+        return new
+
+
+def record_run(t_from: float = 1.0, t_to: float = 1.6):
+    """The law, its state at ``t_from`` and the (problem, u_next) of every step to ``t_to``."""
+    from rover_sim.scenario import build, load_scenario
+
+    scn = load_scenario(FLAT, [f"sim.duration={t_to}"], law="elastoplastic")
+    sim, q, v = build(scn)
+    rec = _Recorder(sim.law)
+    sim.law = rec
+    state = sim.initial_state()
+    for k in range(int(round(t_to / sim.h))):
+        rec.on = k * sim.h >= t_from - 1e-12
+        res = sim.step(q, v, k * sim.h, state)
+        q, v, state = res.q, res.v, res.state
+    return rec.law, rec.first_state, rec.steps
+
+
+def time_chain(law, start, steps, compiled: bool, repeat: int) -> tuple[float, float]:
+    """(wall, thread CPU) seconds per step of evaluate + advance along ``steps`` from ``start``."""
+    ev, adv = ((law.evaluate, law.advance) if compiled else
+               (law.evaluate_numpy, law.advance_numpy))
+    if compiled and not _jit.ENABLED:
+        raise SystemExit("Numba is not available or ROVER_SIM_JIT=0: no compiled path to time")
+    wall, cpu = [], []
     for _ in range(repeat):
-        state = law.initial_state(6)
-        for P in problems[:50]:                      # warm-up (first contact, caches)
-            out = law.evaluate(P, state)
-            state = law.advance(P, state, P.u_c, out.lam_w)
-        t0 = time.perf_counter()
-        for P in problems:
-            out = law.evaluate(P, state)
-            state = law.advance(P, state, P.u_c, out.lam_w)
-        times.append((time.perf_counter() - t0) / steps)
-    return float(np.median(times))
+        state = start
+        w0, c0 = time.perf_counter(), time.thread_time()
+        for P, u in steps:
+            out = ev(P, state)
+            state = adv(P, state, u, out.lam_w)
+        cpu.append((time.thread_time() - c0) / len(steps))
+        wall.append((time.perf_counter() - w0) / len(steps))
+    return min(wall), min(cpu)
+
+
+def synthetic(law_name: str, steps: int):
+    law = make_law(law_name, {}, get_soil("dry_sand"))
+    problems = [problem(k, 1e-3) for k in range(steps + 50)]
+    state = law.initial_state(6)
+    for P in problems[:50]:                      # warm-up: first contact, caches, compilation
+        state = law.advance(P, state, P.u_c, law.evaluate(P, state).lam_w)
+    return law, state, [(P, P.u_c) for P in problems[50:]]
+
+
+_COLD = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from contact_laws import make_law
+from contact_laws.base import ContactProblem
+t1 = time.perf_counter()
+from contact_laws.soil import get_soil
+law = make_law("elastoplastic", {}, get_soil("dry_sand"))
+nw, r = 6, np.full(6, 0.15)
+omega = np.full(nw, 2.0)
+u_c = np.column_stack([0.2 - r * omega, np.zeros(nw), np.full(nw, -0.01), np.zeros(nw), omega,
+                       np.zeros(nw)])
+P = ContactProblem(h=1e-3, t=0.0, r=r, b=np.full(nw, 0.1), z=np.full(nw, 0.03),
+                   in_contact=np.ones(nw, bool), u_c=u_c, omega=omega, v_x=np.full(nw, 0.2),
+                   v_y=np.zeros(nw), v_z=np.full(nw, -0.01), slip=np.full(nw, 0.3),
+                   slip_angle=np.zeros(nw))
+S = law.initial_state(nw)
+t2 = time.perf_counter()
+o = law.evaluate(P, S)
+t3 = time.perf_counter()
+law.advance(P, S, P.u_c, o.lam_w)
+t4 = time.perf_counter()
+print(f"{t1 - t0:.3f} {t3 - t2:.3f} {t4 - t3:.3f}")
+"""
+
+
+def compile_times() -> list[tuple[str, str]]:
+    """Import, first evaluate, first advance [s] in fresh processes: empty cache, then warm."""
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(ROOT))
+        for what in ("cold cache", "warm cache"):
+            res = subprocess.run([sys.executable, "-c", _COLD], env=env, cwd=ROOT,
+                                 capture_output=True, text=True, check=True)
+            out.append((what, res.stdout.strip()))
+    return out
+
+
+def whole_step(steps: int, repeat: int) -> list[tuple[str, dict]]:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from run_benchmarks import bench_step
+
+    rows = [("compiled (default)", bench_step("rocker_bogie", "elastoplastic", steps, repeat))]
+    code = ("import sys, json; sys.path.insert(0, 'benchmarks'); from run_benchmarks import bench_step; "
+            f"print(json.dumps(bench_step('rocker_bogie', 'elastoplastic', {steps}, {repeat})))")
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         env=dict(os.environ, ROVER_SIM_JIT="0", PYTHONPATH=str(ROOT)), check=True)
+    import json
+    rows.append(("ROVER_SIM_JIT=0", json.loads(res.stdout.strip().splitlines()[-1])))
+    return rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--no-compile", action="store_true", help="skip the compile-time section")
+    ap.add_argument("--whole-step", action="store_true", help="also time the whole simulator step")
     a = ap.parse_args()
     print(machine())
-    t_b = bench("bekker", a.steps, a.repeat)
-    t_e = bench("elastoplastic", a.steps, a.repeat)
-    print(f"six wheels, evaluate + advance per step (median of {a.repeat} × {a.steps} steps):")
-    print(f"  bekker         {t_b * 1e6:8.1f} µs")
-    print(f"  elastoplastic  {t_e * 1e6:8.1f} µs   ({t_e / t_b:.2f} × bekker; aim ≤ 5 ×)")
+    print(f"\n1. synthetic six wheels, evaluate + advance per step (min of {a.repeat} × {a.steps}):")
+    print("                              wall µs   CPU µs")
+    rows = {}
+    for label, name, compiled in (("bekker", "bekker", True),
+                                  ("elastoplastic NumPy", "elastoplastic", False),
+                                  ("elastoplastic compiled", "elastoplastic", True)):
+        law, state, steps = synthetic(name, a.steps)
+        if name == "bekker":
+            ev, adv = law.evaluate, law.advance
+            w, c = [], []
+            for _ in range(a.repeat):
+                s, w0, c0 = state, time.perf_counter(), time.thread_time()
+                for P, u in steps:
+                    s = adv(P, s, u, ev(P, s).lam_w)
+                w.append((time.perf_counter() - w0) / len(steps))
+                c.append((time.thread_time() - c0) / len(steps))
+            rows[label] = (min(w), min(c))
+        else:
+            rows[label] = time_chain(law, state, steps, compiled, a.repeat)
+        print(f"  {label:26s} {rows[label][0] * 1e6:8.1f} {rows[label][1] * 1e6:8.1f}")
+    t_np, t_jit = rows["elastoplastic NumPy"][1], rows["elastoplastic compiled"][1]
+    print(f"  compiled / NumPy: {t_jit / t_np:.3f} (×{t_np / t_jit:.1f} faster, CPU time); "
+          f"{load()}")
+
+    print("\n2. recorded rocker–bogie run (flat sand, t = 1.0–1.6 s, 600 steps), evaluate + advance:")
+    law, start, steps = record_run()
+    w_np, c_np = time_chain(law, start, steps, False, a.repeat)
+    w_j, c_j = time_chain(law, start, steps, True, a.repeat)
+    print(f"  NumPy     {w_np * 1e6:8.1f} µs wall {c_np * 1e6:8.1f} µs CPU")
+    print(f"  compiled  {w_j * 1e6:8.1f} µs wall {c_j * 1e6:8.1f} µs CPU   "
+          f"(×{c_np / c_j:.1f} faster, CPU time); {load()}")
+
+    if not a.no_compile:
+        print("\n3. fresh process: import, first evaluate, first advance [s]")
+        for what, line in compile_times():
+            imp, ev, adv = line.split()
+            print(f"  {what:11s} import {imp} s   first evaluate {ev} s   first advance {adv} s")
+
+    if a.whole_step:
+        print(f"\n4. whole step, rocker–bogie flat sand, elastoplastic (bench_step, {a.steps} steps "
+              f"× {a.repeat}; split from the timing hook):")
+        for label, r in whole_step(a.steps, a.repeat):
+            sp = r["split"] or {}
+            print(f"  {label:20s} {r['us']:7.1f} µs/step (min {r['us_min']:.1f}, CPU "
+                  f"{r['cpu_us']:.1f})  RTF {r['rtf']:5.2f}  law {sp.get('law', float('nan')):6.1f} µs"
+                  f"  dynamics {sp.get('dynamics', float('nan')):5.1f} contact "
+                  f"{sp.get('contact', float('nan')):5.1f} solve {sp.get('solve', float('nan')):5.1f}"
+                  f"  (load {r['load']:.2f})")
 
 
 if __name__ == "__main__":

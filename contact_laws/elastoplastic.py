@@ -160,6 +160,17 @@ registered positions, so the sum over steps telescopes to the true path up to h�
 ``advance`` never mutates its inputs, and is deterministic (the cache of the last ``evaluate`` is a
 pure optimisation).
 
+Compiled path (``contact_laws._jit``).  ``evaluate`` / ``advance`` run two Numba kernels,
+``_predict_kernel`` (the prediction, the wrench, G and the extras: one pass per wheel over its N
+soil and M rim points) and ``_advance_kernel`` (the registration with ``u_next`` and the seam
+resets, in place on the predicted arrays, which nobody else holds); ``evaluate_numpy`` /
+``advance_numpy`` are the vectorised NumPy reference, and the fallback when ``_jit.ENABLED`` is
+false.  Same equations in the same order: the two agree to round-off (libm's asin, acos, exp, pow
+differ from NumPy's in the last bit; the sums run in another order), 1e-12 relative to the force
+and stress scales (tests/test_elastoplastic_jit.py).  The kernels skip only work whose result is
+exactly known: the shear return of rim points off the soil (τ = κ = 0), the Newton iterations
+of elastic ones (Δκ = 0), cos 0, 0ⁿ, fmod of a lattice position that needs no wrapping.
+
 What is inherited from Wong–Reece, and what is not
 --------------------------------------------------
 In steady rolling the model reduces to Wong–Reece by construction, up to the smoothing at θ_m and
@@ -224,6 +235,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _jit
 from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_range, param,
                    register)
 from .soil import Soil, require_soil
@@ -350,7 +362,9 @@ class ElastoplasticLaw(ContactLaw):
                 raise ParameterError(name, f"must be an integer in [8, 4096], got {v!r}")
         check_range("damping_ratio", self.damping_ratio, 0.0, 100.0)
         check_range("damping", self.damping, 0.0)
-        object.__setattr__(self, "_cache", None)
+        object.__setattr__(self, "_cache", None)        # last evaluate, NumPy path
+        object.__setattr__(self, "_jit_cache", None)    # last evaluate, compiled path
+        object.__setattr__(self, "_consts", self._kernel_constants())
 
     def k_n(self, b):
         """Compression-zone stiffness k_n = E_oed / H [Pa/m], H = zone_depth_ratio · b."""
@@ -361,6 +375,21 @@ class ElastoplasticLaw(ContactLaw):
     def k_s(self):
         """Shear-band stiffness k_s = G / t_s [Pa/m]."""
         return self.E / (2.0 * (1.0 + self.nu)) / self.shear_band
+
+    def _kernel_constants(self) -> np.ndarray:
+        """The law and soil constants of the compiled kernels, indexed by the ``_C_*`` names."""
+        soil, E, nu = self.soil, self.E, self.nu
+        C = np.empty(_C_SIZE)
+        C[_C_C1], C[_C_C2] = soil.c1, soil.c2
+        C[_C_REAR], C[_C_PEAK] = self.rear_ratio, self.peak_smoothing
+        C[_C_ENTRY], C[_C_REMOULD] = self.entry_precompaction, self.remould_length
+        C[_C_N], C[_C_KC], C[_C_KPHI] = soil.n, soil.k_c, soil.k_phi
+        C[_C_COH], C[_C_TANPHI], C[_C_K] = soil.cohesion, math.tan(soil.friction_angle), soil.K
+        C[_C_KS] = self.k_s()
+        C[_C_EOED] = E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))   # as in k_n
+        C[_C_ZDR] = self.zone_depth_ratio
+        C[_C_DAMP], C[_C_DRATIO] = self.damping, self.damping_ratio
+        return C
 
     def initial_state(self, nw: int) -> ElastoplasticState:
         return ElastoplasticState(ready=False, nw=int(nw))
@@ -517,6 +546,43 @@ class ElastoplasticLaw(ContactLaw):
 
     # ------------------------------------------------------------------ interface
     def evaluate(self, problem: ContactProblem, state: ElastoplasticState) -> LawOutput:
+        if not _jit.ENABLED:
+            return self.evaluate_numpy(problem, state)
+        st = state if state.ready else self._init(problem)
+        args = _kernel_inputs(problem)
+        upd = _predict_kernel(self._consts, *args, st.phi, st.z, st.fresh, st.delta, st.zeta,
+                              st.psi, st.tau, st.kappa)
+        object.__setattr__(self, "_jit_cache", (problem, state, upd))   # as evaluate_numpy
+        ext = upd[7]
+        extras = {"theta_f": ext[0], "theta_m": ext[1], "sigma_max": ext[2],
+                  "damping_coefficient": ext[3], "stiffness_z": ext[4],
+                  "sinkage_predicted": ext[5], "max_compaction": ext[6]}
+        return LawOutput(lam_w=upd[5], G=upd[6], extras=extras)
+
+    def advance(self, problem: ContactProblem, state: ElastoplasticState, u_next: np.ndarray,
+                lam_applied: np.ndarray) -> ElastoplasticState:
+        if not _jit.ENABLED:
+            return self.advance_numpy(problem, state, u_next, lam_applied)
+        st = state if state.ready else self._init(problem)
+        cache = self._jit_cache
+        object.__setattr__(self, "_jit_cache", None)
+        if cache is not None and cache[0] is problem and cache[1] is state:
+            upd = cache[2]
+        else:
+            upd = _predict_kernel(self._consts, *_kernel_inputs(problem), st.phi, st.z, st.fresh,
+                                  st.delta, st.zeta, st.psi, st.tau, st.kappa)
+        delta, zeta, sigma, tau, kappa = upd[:5]
+        # the predicted arrays belong to nobody else (evaluate returned only lam, G and reductions):
+        # the kernel applies the seam resets to them in place and they become the new state
+        phi, psi, z, fresh = _advance_kernel(
+            self._consts, float(problem.h), _per_wheel(problem.r, problem.nw),
+            np.ascontiguousarray(problem.z, dtype=np.float64),
+            np.ascontiguousarray(u_next, dtype=np.float64), st.phi, st.psi, zeta, sigma, tau, kappa)
+        return ElastoplasticState(ready=True, nw=st.nw, phi=phi, z=z, fresh=fresh, delta=delta,
+                                  zeta=zeta, sigma=sigma, psi=psi, tau=tau, kappa=kappa)
+
+    def evaluate_numpy(self, problem: ContactProblem, state: ElastoplasticState) -> LawOutput:
+        """:meth:`evaluate` in NumPy (the reference of ``_predict_kernel``)."""
         st = state if state.ready else self._init(problem)
         upd = self._predict(problem, st)
         object.__setattr__(self, "_cache", (problem, state, upd))   # pure optimisation for advance
@@ -566,8 +632,9 @@ class ElastoplasticLaw(ContactLaw):
                   "max_compaction": np.maximum(upd["zeta"], 0.0).max(axis=1)}
         return LawOutput(lam_w=lam, G=G, extras=extras)
 
-    def advance(self, problem: ContactProblem, state: ElastoplasticState, u_next: np.ndarray,
-                lam_applied: np.ndarray) -> ElastoplasticState:
+    def advance_numpy(self, problem: ContactProblem, state: ElastoplasticState, u_next: np.ndarray,
+                      lam_applied: np.ndarray) -> ElastoplasticState:
+        """:meth:`advance` in NumPy (the reference of ``_advance_kernel``)."""
         st = state if state.ready else self._init(problem)
         cache = getattr(self, "_cache", None)
         if cache is not None and cache[0] is problem and cache[1] is state:
@@ -619,3 +686,324 @@ def _centre_velocity(u_c, r):
     Returns v_x (along t), v_y (along l), v_z (along n), ω (= ω_l, the spin).
     """
     return u_c[:, 0] + r * u_c[:, 4], u_c[:, 1] - r * u_c[:, 3], u_c[:, 2], u_c[:, 4]
+
+
+# ------------------------------------------------------------------------------ compiled path
+# The kernels below are the loop-level twins of ``_predict`` + ``evaluate_numpy`` and of
+# ``advance_numpy``: one pass per wheel over its N soil and M rim points, scalar math in the same
+# order as the NumPy expressions (so the two paths differ by round-off only: the libm and NumPy
+# transcendental functions differ in the last bit, and sums run in another order).  Rim points off
+# the soil (σ = 0 or above the surface) carry no stress by construction (τ = κ = 0, k_st = 0), so
+# their shear return is skipped, which is exact.  Used when ``_jit.ENABLED``.
+
+# the constants vector of ``ElastoplasticLaw._kernel_constants``
+(_C_C1, _C_C2, _C_REAR, _C_PEAK, _C_ENTRY, _C_REMOULD, _C_N, _C_KC, _C_KPHI, _C_COH, _C_TANPHI,
+ _C_K, _C_KS, _C_EOED, _C_ZDR, _C_DAMP, _C_DRATIO, _C_SIZE) = range(18)
+
+
+def _per_wheel(a, nw: int) -> np.ndarray:
+    """``a`` as a contiguous float64 (nw,) array (a scalar or a length-1 array is broadcast)."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.shape != (nw,):
+        a = np.ascontiguousarray(np.broadcast_to(a, (nw,)))
+    return a
+
+
+def _kernel_inputs(problem: ContactProblem):
+    """(h, g, r, b, z, slip, in_contact, u_c) of ``problem`` as the kernels take them."""
+    nw = problem.nw
+    return (float(problem.h), float(problem.gravity), _per_wheel(problem.r, nw),
+            _per_wheel(problem.b, nw), np.ascontiguousarray(problem.z, dtype=np.float64),
+            np.ascontiguousarray(problem.slip, dtype=np.float64),
+            np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
+            np.ascontiguousarray(problem.u_c, dtype=np.float64))
+
+
+@_jit.njit
+def _mod(x, m):
+    """np.mod(x, m) for m > 0, bit for bit, without the (slow) fmod in the usual cases.
+
+    NumPy computes fmod(x, m), then adds m to a negative remainder and turns a zero into +0.
+    For x in [m, 2m) fmod gives x − m, which is exact (Sterbenz); for x in [0, m) it gives x;
+    for x in [−m, 0) it gives x, and NumPy's x + m is what is computed here.  Lattice positions
+    j + φ (0 ≤ φ ≤ m) and phase updates always fall in [−m, 2m)."""
+    if x >= 0.0:
+        if x < m:
+            return x + 0.0                     # −0 → +0, as NumPy
+        if x < 2.0 * m:
+            return x - m
+    elif x >= -m:
+        return x + m
+    return x % m                                # numba's float % is NumPy's npy_divmod
+
+
+@_jit.njit
+def _phase_step(phi, psi, v_x, omega, h, r, N, M):
+    """One wheel of ``ElastoplasticLaw._phases``: (φ', ψ' [slots], Δθ [rad])."""
+    dx = min(max(v_x * h / r, -0.45), 0.45)
+    dth = min(max(omega * h, -0.45 * math.pi), 0.45 * math.pi)
+    return _mod(phi - dx * (0.5 * N), N), _mod(psi - dth * (M / math.pi), M), dth
+
+
+@_jit.njit
+def _field_at(th, cos_t, d, r, cos_f, th_f, th_r, A, eps):
+    """One point of :func:`_field`: (δ_WR, δ_rim) [m] at θ (cos θ given) for the zone constants."""
+    delta_rim = r * (cos_t - cos_f)
+    Theta = min(max(th_f - (d * th - th_r) * A, 0.0), math.pi)
+    # beyond the mapped rear zone Θ is clipped to 0, and cos 0 = 1 exactly: spare the call
+    delta_rear = r * ((math.cos(Theta) if Theta > 0.0 else 1.0) - cos_f)
+    diff = delta_rim - delta_rear
+    return 0.5 * (delta_rim + delta_rear - math.sqrt(diff * diff + eps * eps)), delta_rim
+
+
+@_jit.njit
+def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delta0, zeta0, psi,
+                    tau0, kappa0):
+    """Mirrors ``ElastoplasticLaw._predict`` followed by ``evaluate_numpy`` (module docstring).
+
+    Inputs: constants ``C``; step h [s], gravity g [m/s²]; per wheel r, b, z [m], slip [-],
+    contact (bool), u_c (nw, 6); the state's arrays.  Returns the predicted end-of-step state
+    (δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M)), lam_w (nw, 6), G (nw, 6, 6) and the extras
+    (7, nw): θ_f, θ_m, σ_max, c_z, k_z, z⁺, max ζ⁺.
+    """
+    nw, N = delta0.shape
+    M = kappa0.shape[1]
+    delta = np.empty((nw, N))
+    zeta = np.empty((nw, N))
+    sigma = np.empty((nw, N))
+    tau = np.empty((nw, M, 2))
+    kappa = np.empty((nw, M))
+    lam = np.zeros((nw, 6))
+    G = np.zeros((nw, 6, 6))
+    ext = np.empty((7, nw))
+    for i in range(nw):
+        _predict_wheel(C, h, g, i, r[i], b[i], z[i], slip[i], contact[i], u_c, phi[i], z_st[i],
+                       psi[i], fresh, delta0, zeta0, tau0, kappa0,
+                       delta, zeta, sigma, tau, kappa, lam, G, ext)
+    return delta, zeta, sigma, tau, kappa, lam, G, ext
+
+
+@_jit.njit
+def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fresh, delta0,
+                   zeta0, tau0, kappa0, delta, zeta, sigma, tau, kappa, lam, G, ext):
+    """Wheel ``i`` of :func:`_predict_kernel` (writes row i of every output)."""
+    N = delta0.shape[1]
+    M = kappa0.shape[1]
+    n = C[_C_N]
+    k_s, K = C[_C_KS], C[_C_K]
+    omega = u_c[i, 4]
+    v_x = u_c[i, 0] + r * omega                                  # _centre_velocity
+    rw = r * omega
+    d = 1.0 if (rw if abs(rw) >= abs(v_x) else v_x) >= 0.0 else -1.0
+    z_new = max(z - h * u_c[i, 2], 0.0)
+    s = min(max(slip, -1.0), 1.0)
+    ratio = min(max(C[_C_C1] + C[_C_C2] * s, _RATIO_MIN), _RATIO_MAX)
+    phi_new, psi_new, dth = _phase_step(phi, psi, v_x, omega, h, r, N, M)
+    # _Zone at the new sinkage
+    zc = min(max(z_new, 0.0), _Z_MAX * r)
+    cos_f = 1.0 - zc / r
+    th_f = math.acos(cos_f)
+    th_r = -C[_C_REAR] * th_f
+    th_m = ratio * th_f
+    A = (th_f - th_m) / max(th_m - th_r, 1e-12)
+    eps = C[_C_PEAK] * r * max(math.cos(th_m) - cos_f, 0.0) + 1e-12
+
+    # --- soil points: flow increment, remoulding, cap return; tangent k_tan summed into k_z
+    dz_step = z_new - z_st
+    k_b = C[_C_KC] / b + C[_C_KPHI]
+    k_n = C[_C_EOED] / (C[_C_ZDR] * b)
+    two_N = 2.0 / N
+    abs_vx = abs(v_x)
+    k_sum = 0.0
+    sig_max = -np.inf
+    zeta_max = -np.inf
+    for j in range(N):
+        x_new = -1.0 + two_N * _mod(j + phi_new, N)
+        x_old = -1.0 + two_N * _mod(j + phi, N)
+        fr = fresh[i, j] or abs(x_new - x_old) > 1.0           # crossed the ring seam
+        cos_new = math.sqrt(1.0 - x_new * x_new)
+        th_new = math.asin(x_new)
+        f_new, d_rim = _field_at(th_new, cos_new, d, r, cos_f, th_f, th_r, A, eps)
+        if fr:
+            delta_a = f_new - dz_step
+            zt = C[_C_ENTRY]
+        else:
+            f_old, _ = _field_at(math.asin(x_old), math.sqrt(1.0 - x_old * x_old), d, r, cos_f,
+                                 th_f, th_r, A, eps)
+            delta_a = delta0[i, j] + (f_new - f_old)
+            zt = zeta0[i, j]
+        apos = max(delta_a, 0.0)
+        if d * th_new < th_m and d_rim > 0.0 and zt > apos:     # remoulding, backward-flow zone
+            path = h * (abs_vx + abs(rw - v_x * cos_new))
+            zt = apos + (zt - apos) * math.exp(-path / C[_C_REMOULD])
+        dl = min(delta_a + dz_step, d_rim)
+        p_c = k_b * zt ** n if zt > 0.0 else 0.0                # 0ⁿ = 0 (n > 0): virgin soil
+        sig_tr = k_n * (dl - zt) + p_c
+        if sig_tr > p_c:                                          # on the cap: ζ' = δ
+            zt = dl
+            p_c = k_b * max(dl, 0.0) ** n
+        sg = min(max(sig_tr, 0.0), p_c)
+        delta[i, j] = dl
+        zeta[i, j] = zt
+        sigma[i, j] = sg
+        if sg > 0.0:
+            k_plast = n * p_c / max(zt, 1e-300) if zt > 0.0 else k_n
+            k_sum += min(k_plast, k_n) if sg >= p_c * (1.0 - 1e-9) else k_n
+        sig_max = max(sig_max, sg)
+        zeta_max = max(zeta_max, max(zt, 0.0))
+    k_z = b * (2.0 * r / N) * k_sum
+
+    # --- rim points: σ interpolated from the soil lattice, band shear return, resultants, G sums
+    w = math.pi / M
+    hc, hs = math.cos(0.5 * dth), math.sin(0.5 * dth)
+    kh0 = k_s * h
+    adth = max(abs(dth), 1e-12)
+    v_l = u_c[i, 1]
+    tan_phi, coh = C[_C_TANPHI], C[_C_COH]
+    wh = w * h
+    S_sc = 0.0      # Σ w σ cos θ
+    S_ss = 0.0      # Σ w σ sin θ
+    S_tc = 0.0      # Σ w τ_t cos θ
+    S_ts = 0.0      # Σ w τ_t sin θ
+    S_t = 0.0       # Σ w τ_t
+    S_l = 0.0       # Σ τ_l
+    S_cc = 0.0      # Σ w h k_st cos² θ
+    S_c = 0.0       # Σ w h k_st cos θ
+    S_1 = 0.0       # Σ w h k_st
+    for j in range(M):
+        th = -0.5 * math.pi + w * _mod(j + psi_new, M)
+        th_old = -0.5 * math.pi + w * _mod(j + psi, M)
+        if abs(th) > th_f + 1e-6:       # surely cos θ < cos θ_f (the margin ≫ round-off): off the soil
+            tau[i, j, 0] = 0.0
+            tau[i, j, 1] = 0.0
+            kappa[i, j] = 0.0
+            continue
+        sn, cs = math.sin(th), math.cos(th)
+        q = (sn + 1.0) * (0.5 * N)                               # slot coordinate of x_rim
+        u = q - phi_new
+        fl = math.floor(u)
+        frac = u - fl
+        j_lo = int(_mod(fl, N))
+        j_hi = j_lo + 1
+        if j_hi == N:
+            j_hi = 0
+        s_lo = sigma[i, j_lo]
+        s_hi = s_lo if q - frac + 1.0 >= N else sigma[i, j_hi]  # never across the ring seam
+        sr = (1.0 - frac) * s_lo + frac * s_hi
+        if not (sr > 0.0 and cs > cos_f):                        # the rim above the soil: none
+            tau[i, j, 0] = 0.0
+            tau[i, j, 1] = 0.0
+            kappa[i, j] = 0.0
+            continue
+        if abs(th - th_old) > 0.5 * math.pi:                    # re-entered: a fresh band
+            tt0, tl0, kap = 0.0, 0.0, 0.0
+        else:
+            tt0, tl0, kap = tau0[i, j, 0], tau0[i, j, 1], kappa0[i, j]
+        v_j = rw - v_x * (cs * hc - sn * hs)                     # at the mid-step angle
+        tau_f = coh + sr * tan_phi
+        kh = kh0 * min(max((th_f - d * th) / adth, 0.0), 1.0)
+        tt = tt0 + kh * v_j
+        tl = tl0 - kh * v_l
+        tn = math.hypot(tt, tl)
+        e0 = math.exp(-kap / K)
+        yielding = tn > tau_f * (1.0 - e0)
+        dk = 0.0
+        e = e0
+        if yielding:                    # elastic: Δκ = 0 (the NumPy path discards its Newton)
+            for _ in range(_NEWTON):
+                gk = tn - k_s * dk - tau_f * (1.0 - e)
+                dk = max(dk + gk / (k_s + tau_f * e / K), 0.0)
+                e = e0 * math.exp(-dk / K)
+            dk = min(dk, tn / k_s)
+        scale = 1.0 - k_s * dk / max(tn, 1e-300)
+        t_t = tt * scale
+        t_l = tl * scale
+        tau[i, j, 0] = t_t
+        tau[i, j, 1] = t_l
+        kappa[i, j] = kap + dk
+        if yielding:
+            Hp = tau_f * e / K
+            k_st = k_s * Hp / (k_s + Hp)
+        else:
+            k_st = k_s
+        ws, wt = w * sr, w * t_t
+        S_sc += ws * cs
+        S_ss += ws * sn
+        S_tc += wt * cs
+        S_ts += wt * sn
+        S_t += wt
+        S_l += t_l
+        wk = wh * k_st
+        wkc = wk * cs
+        S_cc += wkc * cs
+        S_c += wkc
+        S_1 += wk
+
+    # --- wrench (rim_wrench), damping, G (evaluate_numpy)
+    rb = r * b
+    F_t = rb * (S_tc - S_ss)
+    F_n = rb * (S_sc + S_ts)
+    T = rb * r * S_t
+    F_l = r * b * w * S_l
+    on = 1.0 if contact else 0.0
+    c_z = C[_C_DAMP] + 2.0 * C[_C_DRATIO] * math.sqrt(max(k_z, 0.0) * max(F_n, 0.0) / max(g, 1e-12))
+    F_n_out = F_n - c_z * u_c[i, 2]
+    pushing = F_n_out > 0.0 and contact
+    lam[i, 0] = on * F_t
+    lam[i, 1] = on * F_l
+    lam[i, 2] = F_n_out if pushing else 0.0
+    lam[i, 4] = on * (r * F_t - T)
+    dFt_dvt = -rb * S_cc
+    dFt_dwl = rb * r * (S_c - S_cc)
+    dT_dvt = -rb * r * S_c
+    dT_dwl = rb * r * r * (S_1 - S_c)
+    G[i, 0, 0] = dFt_dvt * on
+    G[i, 0, 4] = dFt_dwl * on
+    G[i, 4, 0] = (r * dFt_dvt - dT_dvt) * on
+    G[i, 4, 4] = (r * dFt_dwl - dT_dwl) * on
+    G[i, 1, 1] = -rb * S_1 * on
+    G[i, 2, 2] = (-(c_z + h * k_z) if pushing else 0.0) * on
+    ext[0, i] = th_f
+    ext[1, i] = th_m
+    ext[2, i] = sig_max
+    ext[3, i] = c_z
+    ext[4, i] = k_z
+    ext[5, i] = z_new
+    ext[6, i] = zeta_max
+
+
+@_jit.njit
+def _advance_kernel(C, h, r, z, u, phi, psi, zeta, sigma, tau, kappa):
+    """Mirrors ``advance_numpy`` after the prediction: registers the lattices and the sinkage
+    with the end-of-step velocities ``u`` (nw, 6) and resets the points that crossed a ring seam,
+    *in place* on the predicted ζ, σ (nw, N), τ (nw, M, 2), κ (nw, M).  Returns φ, ψ, z (nw,)
+    and ``fresh`` (nw, N)."""
+    nw, N = zeta.shape
+    M = kappa.shape[1]
+    phi_out = np.empty(nw)
+    psi_out = np.empty(nw)
+    z_out = np.empty(nw)
+    fresh = np.empty((nw, N), dtype=np.bool_)
+    two_N = 2.0 / N
+    w = math.pi / M
+    for i in range(nw):
+        omega = u[i, 4]
+        v_x = u[i, 0] + r[i] * omega
+        phi_i, psi_i, _ = _phase_step(phi[i], psi[i], v_x, omega, h, r[i], N, M)
+        phi_out[i] = phi_i
+        psi_out[i] = psi_i
+        z_out[i] = max(z[i] - h * u[i, 2], 0.0)
+        for j in range(N):
+            fr = abs((-1.0 + two_N * _mod(j + phi_i, N)) - (-1.0 + two_N * _mod(j + phi[i], N))) > 1.0
+            fresh[i, j] = fr
+            if fr:
+                zeta[i, j] = C[_C_ENTRY]
+                sigma[i, j] = 0.0
+        for j in range(M):
+            th = -0.5 * math.pi + w * _mod(j + psi_i, M)
+            th_old = -0.5 * math.pi + w * _mod(j + psi[i], M)
+            if abs(th - th_old) > 0.5 * math.pi:
+                tau[i, j, 0] = 0.0
+                tau[i, j, 1] = 0.0
+                kappa[i, j] = 0.0
+    return phi_out, psi_out, z_out, fresh
