@@ -14,7 +14,11 @@ Options, and why:
 - ``error_model="numpy"``: division by zero gives ``inf``/``nan`` as the NumPy path does, instead
   of raising, and costs no check per division.
 - no ``fastmath``: IEEE arithmetic, so the compiled and NumPy paths differ only by round-off and a
-  run is bit-identical from one process to the next.
+  run is bit-identical from one process to the next.  The one exception is opt-in, for inner
+  products: ``njit(fn, reduce=True)`` lets the compiler reassociate the sum (and fuse multiply-add)
+  so that it vectorises (4–8× faster at n = 20; a plain loop is one chain of dependent additions).
+  The order it picks is fixed in the machine code, so a run stays bit-identical on the same
+  machine — as NumPy's BLAS is, which also sums in a CPU-dependent order.
 """
 from __future__ import annotations
 
@@ -30,11 +34,14 @@ except ImportError:
 ENABLED: bool = _numba is not None
 
 
-def njit(fn):
+def njit(fn=None, *, reduce: bool = False):
     """Compile ``fn`` with the options above, or return it unchanged without Numba.
 
     Without Numba the plain-Python kernel still runs (slowly); callers choose the NumPy path
-    when ``ENABLED`` is false."""
+    when ``ENABLED`` is false.  ``reduce=True``: see the module docstring (inner products only)."""
+    if fn is None:
+        return lambda f: njit(f, reduce=reduce)
     if _numba is None:
         return fn
-    return _numba.njit(cache=True, error_model="numpy")(fn)
+    fastmath = {"reassoc", "contract"} if reduce else False
+    return _numba.njit(cache=True, error_model="numpy", fastmath=fastmath)(fn)

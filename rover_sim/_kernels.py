@@ -9,7 +9,9 @@ with loops instead of a few dozen small-array NumPy calls (each 1–3 µs at n =
     u_{k+1} = A_w (v + Δv),   λ_applied = λ_w + G (u_{k+1} − u_c),   τ = f − D Δv
 
 and, for a law that asks for the step's dynamics, the Delassus operator
-``W = A_w P`` with ``P = F A_wᵀ − F A_Jᵀ S⁻¹ A_J F A_wᵀ`` (``F = M̃⁻¹``) and ``u_free``.
+``W = A_w P`` with ``P = F A_wᵀ − F A_Jᵀ S⁻¹ A_J F A_wᵀ`` (``F = M̃⁻¹``) and ``u_free`` (computed
+through the Cholesky factor, :func:`dyn_build`).  The step of such a law is then the plain step
+with its λ_w: ``u_{k+1} = u_free + h W λ_w`` to round-off.
 
 Structure used: ``A_i`` is zero outside the columns that support wheel i (``sup[i, :nsup[i]]``:
 the floating base and the joints between it and the wheel), so ``A_iᵀ G_i A_i`` costs
@@ -27,11 +29,15 @@ import numpy as np
 from contact_laws._jit import njit
 
 # ----------------------------------------------------------------------- dense linear algebra
+# A block of right-hand sides is B (n, m), one per column.  Substitutions run row by row and
+# update whole rows B[i, :] (contiguous, long: the compiler vectorises them), skipping the zeros
+# of the factor (M̃ of a kinematic tree is sparse) — the loop order of BLAS ``trsm`` for
+# row-major data, with the same arithmetic per entry.
 
 
 @njit
 def chol(A):
-    """In place: the lower triangle of A becomes L with A = L Lᵀ.  False if A is not PD."""
+    """In place: the lower triangle of A ← L with A = L Lᵀ.  False if A is not positive definite."""
     n = A.shape[0]
     for j in range(n):
         d = A[j, j]
@@ -50,20 +56,38 @@ def chol(A):
 
 
 @njit
-def chol_solve(L, B):
-    """In place B ← (L Lᵀ)⁻¹ B, B (n, m)."""
-    n, m = B.shape
-    for c in range(m):
-        for i in range(n):
-            s = B[i, c]
-            for k in range(i):
-                s -= L[i, k] * B[k, c]
-            B[i, c] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = B[i, c]
-            for k in range(i + 1, n):
-                s -= L[k, i] * B[k, c]
-            B[i, c] = s / L[i, i]
+def _axpy_row(B, i, k, a):
+    """B[i, :] −= a B[k, :]."""
+    for c in range(B.shape[1]):
+        B[i, c] -= a * B[k, c]
+
+
+@njit
+def _scale_row(B, i, d):
+    for c in range(B.shape[1]):
+        B[i, c] /= d
+
+
+@njit
+def chol_forward(L, B):
+    """In place B ← L⁻¹ B."""
+    n = L.shape[0]
+    for i in range(n):
+        for k in range(i):
+            if L[i, k] != 0.0:
+                _axpy_row(B, i, k, L[i, k])
+        _scale_row(B, i, L[i, i])
+
+
+@njit
+def chol_backward(L, B):
+    """In place B ← L⁻ᵀ B."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            if L[k, i] != 0.0:
+                _axpy_row(B, i, k, L[k, i])
+        _scale_row(B, i, L[i, i])
 
 
 @njit
@@ -94,24 +118,22 @@ def lu(A, piv):
 
 @njit
 def lu_solve(A, piv, B):
-    """In place B ← A⁻¹ B from :func:`lu`'s factors, B (n, m)."""
-    n, m = B.shape
+    """In place B ← A⁻¹ B from :func:`lu`'s factors."""
+    n = A.shape[0]
     for j in range(n):
         p = piv[j]
         if p != j:
-            for c in range(m):
+            for c in range(B.shape[1]):
                 B[j, c], B[p, c] = B[p, c], B[j, c]
-    for c in range(m):
-        for i in range(n):
-            s = B[i, c]
-            for k in range(i):
-                s -= A[i, k] * B[k, c]
-            B[i, c] = s
-        for i in range(n - 1, -1, -1):
-            s = B[i, c]
-            for k in range(i + 1, n):
-                s -= A[i, k] * B[k, c]
-            B[i, c] = s / A[i, i]
+    for i in range(n):
+        for k in range(i):
+            if A[i, k] != 0.0:
+                _axpy_row(B, i, k, A[i, k])
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            if A[i, k] != 0.0:
+                _axpy_row(B, i, k, A[i, k])
+        _scale_row(B, i, A[i, i])
 
 
 @njit
@@ -127,10 +149,21 @@ def factor(A, symmetric, piv):
 
 @njit
 def fsolve(A, kind, piv, B):
+    """In place B ← A⁻¹ B with A factored by :func:`factor`."""
     if kind == 1:
-        chol_solve(A, B)
+        chol_forward(A, B)
+        chol_backward(A, B)
     else:
         lu_solve(A, piv, B)
+
+
+@njit(reduce=True)
+def dot(a, b):
+    """a·b, vectorised (the compiler may reassociate this sum: contact_laws._jit)."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
 
 
 @njit
@@ -144,18 +177,31 @@ def _eps(S):
 
 
 @njit
-def small_solve(S, g):
-    """x = (S + ε I)⁻¹ g by LU (S is modified); None-free: returns (x, ok)."""
+def small_solve(S, B):
+    """In place B ← (S + ε I)⁻¹ B by LU (S is overwritten).  False if singular."""
     n = S.shape[0]
     e = _eps(S)
     for i in range(n):
         S[i, i] += e
     piv = np.empty(n, np.int64)
-    x = g.copy().reshape(n, 1)
-    ok = lu(S, piv)
-    if ok:
-        lu_solve(S, piv, x)
-    return x[:, 0], ok
+    if not lu(S, piv):
+        return False
+    lu_solve(S, piv, B)
+    return True
+
+
+@njit
+def rows_times(A, X, c0, out):
+    """out[a, :] = A[a] · X[:, c0:] for every row a of A (skipping A's zeros)."""
+    m = out.shape[1]
+    for a in range(A.shape[0]):
+        for c in range(m):
+            out[a, c] = 0.0
+        for i in range(A.shape[1]):
+            aai = A[a, i]
+            if aai != 0.0:
+                for c in range(m):
+                    out[a, c] += aai * X[i, c0 + c]
 
 
 # ------------------------------------------------------------------------------ step pieces
@@ -174,33 +220,33 @@ def assemble(M, nle, f, D, h, Mt, r0):
 
 
 @njit
-def add_G(Mt, A_w, G, sup, nsup, h):
-    """M̃ −= h Σ_i A_iᵀ G_i A_i on wheel i's support columns.  Returns whether every G_i is symmetric."""
+def add_G(Mt, A_w, G, sup, h):
+    """M̃ −= h Σ_i A_iᵀ G_i A_i on wheel i's support columns ``sup[i, 1:1 + sup[i, 0]]``.
+
+    Returns whether every G_i is symmetric (then M̃ stays symmetric: Cholesky)."""
     nw = G.shape[0]
     sym = True
     GA = np.empty((6, A_w.shape[1]))
     for i in range(nw):
-        ns = nsup[i]
+        ns = sup[i, 0]
         for a in range(6):
             for b in range(a + 1, 6):
                 if G[i, a, b] != G[i, b, a]:
                     sym = False
-        # GA = G_i A_i on the support columns
-        for a in range(6):
+        for a in range(6):                       # GA = G_i A_i on the support columns
             for c in range(ns):
-                col = sup[i, c]
+                col = sup[i, 1 + c]
                 s = 0.0
                 for b in range(6):
                     s += G[i, a, b] * A_w[6 * i + b, col]
                 GA[a, c] = s
         for c1 in range(ns):
-            j1 = sup[i, c1]
+            j1 = sup[i, 1 + c1]
             for c2 in range(ns):
-                j2 = sup[i, c2]
                 s = 0.0
                 for a in range(6):
                     s += A_w[6 * i + a, j1] * GA[a, c2]
-                Mt[j1, j2] -= h * s
+                Mt[j1, sup[i, 1 + c2]] -= h * s
     return sym
 
 
@@ -208,13 +254,25 @@ def add_G(Mt, A_w, G, sup, nsup, h):
 def add_AwT_lam(r, A_w, lam_w, h):
     """r += h A_wᵀ λ_w."""
     m, n = A_w.shape
-    lam = lam_w.ravel()
     for k in range(m):
-        lk = lam[k]
+        lk = lam_w[k // 6, k % 6]
         if lk != 0.0:
             hl = h * lk
             for j in range(n):
                 r[j] += A_w[k, j] * hl
+
+
+@njit
+def _schur_solve(X, A, b, v, S, g):
+    """S = A X[:, 1:] and g = b − A v − A X[:, 0] for the rows of A (X = M̃⁻¹ [r, Aᵀ])."""
+    rows_times(A, X, 1, S)
+    for a in range(A.shape[0]):
+        s = b[a]
+        for i in range(A.shape[1]):
+            aai = A[a, i]
+            if aai != 0.0:
+                s -= aai * v[i] + aai * X[i, 0]
+        g[a, 0] = s
 
 
 @njit
@@ -223,36 +281,23 @@ def joint_solve(Mt, kind, piv, r, A_J, b_J, v, dv, mu):
     n = Mt.shape[0]
     nJ = A_J.shape[0]
     X = np.empty((n, 1 + nJ))
-    for i in range(n):
-        X[i, 0] = r[i]
-        for k in range(nJ):
-            X[i, 1 + k] = A_J[k, i]
+    X[:, 0] = r
+    X[:, 1:] = A_J.T
     fsolve(Mt, kind, piv, X)
+    dv[:] = X[:, 0]
     if nJ == 0:
-        for i in range(n):
-            dv[i] = X[i, 0]
         return True
     S = np.empty((nJ, nJ))
-    g = np.empty(nJ)
-    for a in range(nJ):
-        s = b_J[a]
-        for i in range(n):
-            s -= A_J[a, i] * (v[i] + X[i, 0])
-        g[a] = s
-        for b in range(nJ):
-            t = 0.0
-            for i in range(n):
-                t += A_J[a, i] * X[i, 1 + b]
-            S[a, b] = t
-    x, ok = small_solve(S, g)
-    if not ok:
+    g = np.empty((nJ, 1))
+    _schur_solve(X, A_J, b_J, v, S, g)
+    if not small_solve(S, g):
         return False
     for a in range(nJ):
-        mu[a] = x[a]
+        mu[a] = g[a, 0]
     for i in range(n):
-        s = X[i, 0]
+        s = dv[i]
         for a in range(nJ):
-            s += X[i, 1 + a] * x[a]
+            s += X[i, 1 + a] * g[a, 0]
         dv[i] = s
     return True
 
@@ -262,11 +307,9 @@ def finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, u_next, lam_out, tau):
     """u_{k+1} = A_w (v + Δv);  λ_applied = λ_w + G (u_{k+1} − u_c);  τ = f − D Δv."""
     m, n = A_w.shape
     nw = m // 6
+    v1 = v + dv
     for k in range(m):
-        s = 0.0
-        for j in range(n):
-            s += A_w[k, j] * (v[j] + dv[j])
-        u_next[k // 6, k % 6] = s
+        u_next[k // 6, k % 6] = dot(A_w[k], v1)
     for i in range(nw):
         for a in range(6):
             s = lam_w[i, a]
@@ -279,7 +322,7 @@ def finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, u_next, lam_out, tau):
 
 
 @njit
-def kkt_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, nsup, A_J, b_J, v,
+def kkt_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
               dv, mu, u_next, lam_out, tau):
     """The whole step without law rows (integrator ``_kkt``, ``rows is None``).  Status code."""
     n = M.shape[0]
@@ -288,7 +331,7 @@ def kkt_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, nsup, A_J, b_J, v
     assemble(M, nle, f, D, h, Mt, r)
     sym = True
     if use_G:
-        sym = add_G(Mt, A_w, G, sup, nsup, h)
+        sym = add_G(Mt, A_w, G, sup, h)
     add_AwT_lam(r, A_w, lam_w, h)
     piv = np.empty(n, np.int64)
     kind = factor(Mt, sym, piv)
@@ -301,7 +344,7 @@ def kkt_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, nsup, A_J, b_J, v
 
 
 @njit
-def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, nsup, A_J, b_J, v,
+def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
              mask, target, unilateral, dv, mu, mu_w, u_next, lam_out, tau):
     """The step with a constraint law's rows (integrator ``_solve_rows``): the Schur complement
     of every candidate row (joint rows, then the masked rows of A_w in row order) is built once;
@@ -316,7 +359,7 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, nsup, A_J, b_J, v,
     assemble(M, nle, f, D, h, Mt, r)
     sym = True
     if use_G:
-        sym = add_G(Mt, A_w, G, sup, nsup, h)
+        sym = add_G(Mt, A_w, G, sup, h)
     add_AwT_lam(r, A_w, lam_w, h)
     piv = np.empty(n, np.int64)
     kind = factor(Mt, sym, piv)
@@ -330,32 +373,20 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, nsup, A_J, b_J, v,
                 cand[nc_w] = 6 * i + a
                 nc_w += 1
     n_c = nJ + nc_w
-    A_c = np.empty((n_c, n))
+    A_c = np.empty((n_c, n))               # candidate rows
     b_c = np.empty(n_c)
-    for a in range(nJ):
-        A_c[a, :] = A_J[a, :]
-        b_c[a] = b_J[a]
+    A_c[:nJ] = A_J
+    b_c[:nJ] = b_J
     for k in range(nc_w):
-        A_c[nJ + k, :] = A_w[cand[k], :]
+        A_c[nJ + k] = A_w[cand[k]]
         b_c[nJ + k] = target[cand[k] // 6, cand[k] % 6]
-    X = np.empty((n, 1 + n_c))
-    for i in range(n):
-        X[i, 0] = r[i]
-        for k in range(n_c):
-            X[i, 1 + k] = A_c[k, i]
+    X = np.empty((n, 1 + n_c))             # M̃⁻¹ [r, A_cᵀ]
+    X[:, 0] = r
+    X[:, 1:] = A_c.T
     fsolve(Mt, kind, piv, X)
     S_c = np.empty((n_c, n_c))
-    g_c = np.empty(n_c)
-    for a in range(n_c):
-        s = b_c[a]
-        for i in range(n):
-            s -= A_c[a, i] * (v[i] + X[i, 0])
-        g_c[a] = s
-        for b in range(n_c):
-            t = 0.0
-            for i in range(n):
-                t += A_c[a, i] * X[i, 1 + b]
-            S_c[a, b] = t
+    g_c = np.empty((n_c, 1))
+    _schur_solve(X, A_c, b_c, v, S_c, g_c)
     wheel_on = np.ones(nw, np.bool_)
     idx = np.empty(n_c, np.int64)
     for _ in range(nw + 1):
@@ -364,32 +395,29 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, nsup, A_J, b_J, v,
             if k < nJ or wheel_on[cand[k - nJ] // 6]:
                 idx[n_s] = k
                 n_s += 1
-        for i in range(n):
-            dv[i] = X[i, 0]
-        for k in range(6 * nw):
-            mu_w.ravel()[k] = 0.0
+        dv[:] = X[:, 0]
+        mu_w[:, :] = 0.0
         if n_s:
             S = np.empty((n_s, n_s))
-            g = np.empty(n_s)
+            g = np.empty((n_s, 1))
             for a in range(n_s):
-                g[a] = g_c[idx[a]]
+                g[a, 0] = g_c[idx[a], 0]
                 for b in range(n_s):
                     S[a, b] = S_c[idx[a], idx[b]]
-            x, ok = small_solve(S, g)
-            if not ok:
+            if not small_solve(S, g):
                 return 1
             for i in range(n):
                 s = dv[i]
                 for a in range(n_s):
-                    s += X[i, 1 + idx[a]] * x[a]
+                    s += X[i, 1 + idx[a]] * g[a, 0]
                 dv[i] = s
             for a in range(n_s):
                 k = idx[a]
                 if k < nJ:
-                    mu[k] = x[a]
+                    mu[k] = g[a, 0]
                 else:
                     c = cand[k - nJ]
-                    mu_w[c // 6, c % 6] = x[a]
+                    mu_w[c // 6, c % 6] = g[a, 0]
         pulls = False
         for i in range(nw):
             if wheel_on[i]:
@@ -408,109 +436,77 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, nsup, A_J, b_J, v,
 
 
 @njit
-def dyn_build(M, nle, f, D, h, A_w, A_J, b_J, v, Mt, piv, dv_free, P, mu_free, mu_P, W, u_free):
-    """The step's Delassus operator (integrator ``_Dynamics``).  ``Mt`` and ``piv`` keep the
-    factorisation of M̃ for the final solve.  Returns the factor kind (1 Cholesky, 2 LU) or 0."""
+def dyn_build(M, nle, f, D, h, A_w, A_J, b_J, v, W, u_free):
+    """The step's Delassus operator and free contact velocity (integrator ``_Dynamics``).
+
+    With Π M̃ Πᵀ = L Lᵀ (M̃ = M + h D is symmetric positive definite; Π reverses the joint
+    order) and Y = L⁻¹ Π [A_wᵀ, A_Jᵀ, r]:
+    ``A_w M̃⁻¹ A_wᵀ = Y_wᵀ Y_w``, and holding the joint rows subtracts ``Cᵀ S⁻¹ C`` with
+    ``C = Y_Jᵀ Y_w``, ``S = Y_Jᵀ Y_J + ε I``.  ``u_free = A_w (v + Δv_free)``.
+    Returns False if M̃ or S is singular."""
     n = M.shape[0]
     nw6 = A_w.shape[0]
     nJ = A_J.shape[0]
+    Mt = np.empty((n, n))
     r = np.empty(n)
     assemble(M, nle, f, D, h, Mt, r)
-    kind = factor(Mt, True, piv)
-    if kind == 0:
-        return 0
-    X = np.empty((n, 1 + nw6 + nJ))
+    # factor in reversed joint order (leaves before their parents: a kinematic tree's M̃ then
+    # factors with no fill-in, and L⁻¹ keeps each wheel's column on its own chain)
+    Mr = Mt[::-1, ::-1].copy()
+    if not chol(Mr):
+        return False
+    m = nw6 + nJ + 1
+    Y = np.empty((n, m))                   # columns: A_wᵀ, A_Jᵀ, r, rows reversed
+    Y[:, :nw6] = A_w.T[::-1]
+    Y[:, nw6:nw6 + nJ] = A_J.T[::-1]
+    Y[:, m - 1] = r[::-1]
+    chol_forward(Mr, Y)
+    YtY = np.zeros((m, m))                 # Yᵀ Y, upper triangle, by rank-one row updates
     for i in range(n):
-        X[i, 0] = r[i]
-        for k in range(nw6):
-            X[i, 1 + k] = A_w[k, i]
-        for k in range(nJ):
-            X[i, 1 + nw6 + k] = A_J[k, i]
-    fsolve(Mt, kind, piv, X)
-    for i in range(n):
-        dv_free[i] = X[i, 0]
-        for k in range(nw6):
-            P[i, k] = X[i, 1 + k]
+        for a in range(m):
+            ya = Y[i, a]
+            if ya != 0.0:
+                for b in range(a, m):
+                    YtY[a, b] += ya * Y[i, b]
+    for a in range(m):
+        for b in range(a):
+            YtY[a, b] = YtY[b, a]
+    W[:, :] = YtY[:nw6, :nw6]
+    dv_free = np.empty((n, 1))
+    dv_free[:, 0] = Y[:, m - 1]
     if nJ:
-        S = np.empty((nJ, nJ))
-        rhs = np.empty((nJ, 1 + nw6))
+        S = YtY[nw6:nw6 + nJ, nw6:nw6 + nJ].copy()
+        C = np.empty((nJ, 1 + nw6))            # columns: the free rhs, then each wheel row
         for a in range(nJ):
-            s = b_J[a]
-            for i in range(n):
-                s -= A_J[a, i] * (v[i] + X[i, 0])
-            rhs[a, 0] = s
+            # joint-row rhs of the free step: b_J − A_J v − A_J M̃⁻¹ r
+            C[a, 0] = b_J[a] - dot(A_J[a], v) - YtY[nw6 + a, m - 1]
             for k in range(nw6):
-                t = 0.0
-                for i in range(n):
-                    t += A_J[a, i] * X[i, 1 + k]
-                rhs[a, 1 + k] = -t
-            for b in range(nJ):
-                t = 0.0
-                for i in range(n):
-                    t += A_J[a, i] * X[i, 1 + nw6 + b]
-                S[a, b] = t
-        e = _eps(S)
-        for a in range(nJ):
-            S[a, a] += e
-        piv_s = np.empty(nJ, np.int64)
-        if not lu(S, piv_s):
-            return 0
-        lu_solve(S, piv_s, rhs)
-        for a in range(nJ):
-            mu_free[a] = rhs[a, 0]
-            for k in range(nw6):
-                mu_P[a, k] = rhs[a, 1 + k]
+                C[a, 1 + k] = YtY[nw6 + a, k]
+        Z = C.copy()
+        if not small_solve(S, Z):                # Z = S⁻¹ C
+            return False
+        for a in range(nw6):
+            for b in range(nw6):
+                s = 0.0
+                for j in range(nJ):
+                    s += C[j, 1 + a] * Z[j, 1 + b]
+                W[a, b] -= s
+        # Δv_free = M̃⁻¹ (r + A_Jᵀ μ_free) = L⁻ᵀ (y_r + Y_J μ_free)
         for i in range(n):
-            s = dv_free[i]
-            for a in range(nJ):
-                s += X[i, 1 + nw6 + a] * rhs[a, 0]
-            dv_free[i] = s
-            for k in range(nw6):
-                t = P[i, k]
-                for a in range(nJ):
-                    t += X[i, 1 + nw6 + a] * rhs[a, 1 + k]
-                P[i, k] = t
-    for a in range(nw6):
-        for b in range(nw6):
-            s = 0.0
-            for i in range(n):
-                s += A_w[a, i] * P[i, b]
-            W[a, b] = s
+            s = dv_free[i, 0]
+            for j in range(nJ):
+                s += Y[i, nw6 + j] * Z[j, 0]
+            dv_free[i, 0] = s
+    chol_backward(Mr, dv_free)
     for a in range(nw6):
         for b in range(a + 1, nw6):
             s = 0.5 * (W[a, b] + W[b, a])
             W[a, b] = s
             W[b, a] = s
+    v1 = v + dv_free[::-1, 0]
     for a in range(nw6):
-        s = 0.0
-        for i in range(n):
-            s += A_w[a, i] * (v[i] + dv_free[i])
-        u_free[a // 6, a % 6] = s
-    return kind
-
-
-@njit
-def dyn_finish(dv_free, P, mu_free, mu_P, h, lam_w, A_w, v, f, D, dv, mu, u_next, tau):
-    """Δv = Δv_free + P (h λ_w), μ likewise, u_{k+1}, τ: the step of a law that used the operator."""
-    n, m = P.shape
-    lam = lam_w.ravel()
-    for i in range(n):
-        s = dv_free[i]
-        for k in range(m):
-            s += P[i, k] * (h * lam[k])
-        dv[i] = s
-    for a in range(mu.shape[0]):
-        s = mu_free[a]
-        for k in range(m):
-            s += mu_P[a, k] * (h * lam[k])
-        mu[a] = s
-    for k in range(m):
-        s = 0.0
-        for j in range(n):
-            s += A_w[k, j] * (v[j] + dv[j])
-        u_next[k // 6, k % 6] = s
-    for j in range(n):
-        tau[j] = f[j] - D[j] * dv[j]
+        u_free[a // 6, a % 6] = dot(A_w[a], v1)
+    return True
 
 
 # ---------------------------------------------------------------------------------- actuation

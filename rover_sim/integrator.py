@@ -237,42 +237,39 @@ class _Dynamics:
 
 
 class _CompiledDynamics:
-    """:class:`_Dynamics` through :func:`rover_sim._kernels.dyn_build` (built lazily, once)."""
+    """:class:`_Dynamics`' operator through :func:`rover_sim._kernels.dyn_build` (lazy, once)."""
 
     def __init__(self, M, c, f, D, h, A_w, A_J, b_J, v):
         self._args = (M, c, f, D, h, A_w, A_J, b_J, v)
-        self.kind = 0           # factor kind once built (1 Cholesky, 2 LU)
+        self.built = False
         self._W = self._u_free = None
 
     def _build(self):
         M, c, f, D, h, A_w, A_J, b_J, v = self._args
-        n, nw6, nJ = M.shape[0], A_w.shape[0], A_J.shape[0]
-        self.Mt, self.piv = np.empty((n, n)), np.empty(n, dtype=np.int64)
-        self.dv_free, self.P = np.empty(n), np.empty((n, nw6))
-        self.mu_free, self.mu_P = np.empty(nJ), np.empty((nJ, nw6))
+        nw6 = A_w.shape[0]
         self._W, self._u_free = np.empty((nw6, nw6)), np.empty((nw6 // 6, 6))
-        self.kind = K.dyn_build(M, c, f, D, h, A_w, A_J, b_J, v, self.Mt, self.piv, self.dv_free,
-                                self.P, self.mu_free, self.mu_P, self._W, self._u_free)
-        if not self.kind:
+        if not K.dyn_build(M, c, f, D, h, A_w, A_J, b_J, v, self._W, self._u_free):
             raise np.linalg.LinAlgError("Singular matrix")
+        self.built = True
 
     def delassus(self):
-        if not self.kind:
+        if not self.built:
             self._build()
         return self._W
 
     def u_free(self):
-        if not self.kind:
+        if not self.built:
             self._build()
         return self._u_free
 
     def seconds(self) -> float:
         """Time of one build (the timing hook moves it from the law's phase to the solve's)."""
-        t0 = time.perf_counter()
         saved = self.__dict__.copy()
+        t0 = time.perf_counter()
         self._build()
+        dt = time.perf_counter() - t0
         self.__dict__.update(saved)
-        return time.perf_counter() - t0
+        return dt
 
 
 class Simulator:
@@ -342,12 +339,13 @@ class Simulator:
             self._hold_rows = slice(int(self._hold_rows[0]), int(self._hold_rows[-1]) + 1)
         self.nw = model.nw
         # wheel i's rows of A_w vanish outside the columns that support it (kernels: A_iᵀ G_i A_i)
+        # (row i: the count, then the columns)
         sup_mask = self.contact._support > 0.0
-        self._nsup = sup_mask.sum(axis=1).astype(np.int64)
-        self._sup = np.zeros((self.nw, model.nv), dtype=np.int64)
+        self._sup = np.zeros((self.nw, 1 + model.nv), dtype=np.int64)
         for i in range(self.nw):
             cols = np.flatnonzero(sup_mask[i])
-            self._sup[i, :cols.size] = cols
+            self._sup[i, 0] = cols.size
+            self._sup[i, 1:1 + cols.size] = cols
         self._G0 = np.zeros((self.nw, 6, 6))
         self._build_actuation_plan()
         self.compiled = _jit.ENABLED  # the compiled step (rover_sim._kernels); False: NumPy path
@@ -445,10 +443,14 @@ class Simulator:
         return f, D, self._A_J, b_J
 
     def problem(self, cs: ContactState, t: float, dyn=None) -> ContactProblem:
-        return ContactProblem(
+        # the frozen dataclass's __init__ sets its 16 fields one object.__setattr__ at a time
+        # (~2 µs); it has no __post_init__, so filling __dict__ in one call builds the same object
+        p = object.__new__(ContactProblem)
+        p.__dict__.update(
             h=self.h, t=t, r=self.contact.r, b=self.contact.b, z=cs.z, in_contact=cs.in_contact,
             u_c=cs.u_c, omega=cs.omega, v_x=cs.v_x, v_y=cs.v_y, v_z=cs.v_z, slip=cs.slip,
             slip_angle=cs.slip_angle, gravity=self.gravity, dyn=dyn, depth=cs.depth)
+        return p
 
     # ---------------------------------------------------------------------------- step
     def step(self, q: np.ndarray, v: np.ndarray, t: float, state: Any) -> StepResult:
@@ -510,27 +512,20 @@ class Simulator:
         clock.lap("solve")
         out: LawOutput = self.law.evaluate(problem, state)
         clock.lap("law")
-        if clock.on and dyn is not None and dyn.kind:
+        if clock.on and dyn is not None and dyn.built:
             clock.move("law", "solve", dyn.seconds())
         dv, mu, u_next, lam_applied, tau = (np.empty(nv), np.empty(A_J.shape[0]), np.empty((nw, 6)),
                                             np.empty((nw, 6)), np.empty(nv))
         G, rows = out.G, out.rows
-        if rows is None and G is None and dyn is not None and dyn.kind:
-            K.dyn_finish(dyn.dv_free, dyn.P, dyn.mu_free, dyn.mu_P, h, out.lam_w, cs.A_w, v, f, D,
-                         dv, mu, u_next, tau)
-            lam_applied[:] = out.lam_w
-            status = 0
+        use_G = G is not None
+        G = G if use_G else self._G0
+        if rows is None:
+            status = K.kkt_plain(M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup,
+                                 A_J, b_J, v, dv, mu, u_next, lam_applied, tau)
         else:
-            use_G = G is not None
-            G = G if use_G else self._G0
-            if rows is None:
-                status = K.kkt_plain(M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup,
-                                     self._nsup, A_J, b_J, v, dv, mu, u_next, lam_applied, tau)
-            else:
-                mu_w = np.empty((nw, 6))
-                status = K.kkt_rows(M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup,
-                                    self._nsup, A_J, b_J, v, rows.mask, rows.target, rows.unilateral,
-                                    dv, mu, mu_w, u_next, lam_applied, tau)
+            status = K.kkt_rows(M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup,
+                                A_J, b_J, v, rows.mask, rows.target, rows.unilateral,
+                                dv, mu, np.empty((nw, 6)), u_next, lam_applied, tau)
         if status:
             raise np.linalg.LinAlgError("Singular matrix")
         v_next = v + dv

@@ -43,19 +43,16 @@ def test_factorisations_match_numpy():
         A = rng.normal(size=(n, n))
         S = A @ A.T + n * np.eye(n)
         B = rng.normal(size=(n, 3))
-        ref = np.linalg.solve(S, B)
-        L = S.copy()
-        assert K.chol(L)
-        X = B.copy()
-        K.chol_solve(L, X)
-        assert np.max(np.abs(X - ref)) <= TOL["factor_rel"] * np.max(np.abs(ref)) * n
-        U, piv = A.copy(), np.empty(n, dtype=np.int64)
-        assert K.lu(U, piv)
-        X = B.copy()
-        K.lu_solve(U, piv, X)
-        ref = np.linalg.solve(A, B)
-        assert np.max(np.abs(X - ref)) <= 1e-9 * np.max(np.abs(ref))
+        piv = np.empty(n, dtype=np.int64)
+        for mat, symmetric, kind in ((S, True, 1), (A, False, 2)):
+            F = mat.copy()
+            assert K.factor(F, symmetric, piv) == kind
+            X = B.copy()
+            K.fsolve(F, kind, piv, X)
+            ref = np.linalg.solve(mat, B)
+            assert np.max(np.abs(X - ref)) <= TOL["factor_rel"] * np.linalg.cond(mat) * np.max(np.abs(ref))
     assert not K.chol(-np.eye(3))
+    assert K.factor(-np.eye(3), True, np.empty(3, dtype=np.int64)) == 2   # not PD: LU
     assert not K.lu(np.zeros((3, 3)), np.empty(3, dtype=np.int64))
 
 
@@ -121,3 +118,46 @@ def test_compiled_actuation_matches_python():
         got = sim._actuation_compiled(t, q, v)
         for a, b in zip(got, ref):
             np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("scenario", ["rocker_bogie_flat_sand.toml", "four_wheel_skid_turn.toml",
+                                      "single_wheel_slip_sweep.toml"])
+def test_compiled_delassus_matches_numpy(scenario):
+    """W and u_free of the step (coulomb's inputs), from the Cholesky kernel and from NumPy."""
+    from rover_sim.integrator import _CompiledDynamics, _Dynamics
+
+    sim, q, v = build(load_scenario(SCENARIOS / scenario, law="visco_elastic"))
+    state, t = sim.initial_state(), 0.0
+    for k in range(200):
+        res = sim.step(q, v, t, state)
+        q, v, state, t = res.q, res.v, res.state, t + sim.h
+    M_t, c = sim.data.compute(q, v)
+    cs = sim.contact.compute(sim.data, v)
+    f, D, A_J, b_J = sim._actuation(t, q, v)
+    pd = sim.data.pin_data
+    fast = _CompiledDynamics(pd.M, pd.nle, f, D, sim.h, cs.A_w, A_J, b_J, v)
+    M_t.flat[::M_t.shape[0] + 1] += sim.h * D
+    ref = _Dynamics(sim, M_t, sim.h * (f - c), A_J, b_J, v, cs.A_w)
+    W, W_ref = fast.delassus(), ref.delassus()
+    assert np.max(np.abs(W - W_ref)) <= TOL["factor_rel"] * 1e3 * np.max(np.abs(W_ref))
+    assert np.array_equal(W, W.T)
+    assert np.max(np.abs(fast.u_free() - ref.u_free())) <= TOL["dv_abs"]
+
+
+def test_problem_is_a_complete_contact_problem():
+    """Simulator.problem fills the frozen dataclass's __dict__ directly: every field, nothing else."""
+    import dataclasses
+
+    from contact_laws.base import ContactProblem
+
+    sim, q, v = build(load_scenario(SCENARIOS / "rocker_bogie_flat_sand.toml", law="bekker"))
+    sim.data.compute(q, v)
+    cs = sim.contact.compute(sim.data, v)
+    p = sim.problem(cs, 0.25)
+    names = [f.name for f in dataclasses.fields(ContactProblem)]
+    assert sorted(vars(p)) == sorted(names)
+    ref = ContactProblem(**{n: getattr(p, n) for n in names})
+    assert all(getattr(ref, n) is getattr(p, n) for n in names)
+    assert p.t == 0.25 and p.h == sim.h and p.nw == sim.nw
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.h = 1.0
