@@ -68,6 +68,11 @@ also fades the tangential force and torque at standstill (seed 001) — see its 
 Beyond z = r (θ_f = π/2, more than half the wheel buried) Wong–Reece has no meaning; θ_f is held
 at π/2 there and the steady-state solver reports such a load as not carried.
 
+Compiled path.  :class:`BekkerLaw` runs the loop-level kernel :func:`_bekker_law_kernel` (one wheel,
+one node at a time, Numba via ``contact_laws._jit``) when Numba is available, and the vectorised
+NumPy code (``BekkerLaw._evaluate_numpy``, the reference) otherwise; both give the same lam_w and G
+up to round-off (tests/test_bekker_jit.py).  The steady-state solver stays on NumPy.
+
 Bekker's closed forms (Bekker 1956; Wong, op. cit. §4.2) for a towed rigid wheel whose contact arc
 is approximated to second order in x (the circle by a parabola z(x) = z0 − x²/D, D = 2r) and
 (1 − u²)^n by 1 − n u²:
@@ -86,6 +91,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy import integrate, optimize, special
 
+from . import _jit
 from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_range, param,
                    register)
 from .kinematics import SLIP_EPS
@@ -642,6 +648,316 @@ def _slip_jacobian(v, V, eps: float = SLIP_EPS):
     return ds_dv, q, np.copysign(1.0, D)
 
 
+# ------------------------------------------------------------------- compiled path (contact_laws._jit)
+# BekkerLaw._evaluate_numpy one wheel and one quadrature node at a time: a six-wheel step is ~45
+# tiny NumPy calls there, each costing more than its arithmetic.  Every formula mirrors a line of
+# the NumPy path in the same operation order (no FMA, no fastmath), so the two differ by round-off:
+# the node sums are accumulated in another order than the batched matrix product (forces ~1e-15
+# relative), and the forward-difference columns of G carry that round-off divided by their relative
+# step 1e-6 (tests/test_bekker_jit.py has the measured figures).
+#
+# The two difference rows (z⁺ + dz, s) and (z⁺, s + ds) move every node angle θ, shear argument x
+# and front-arc depth X by a relative 1e-6 or less.  Their transcendentals are taken from the base
+# row's by exact identities with a short series for the small increment (|δ| ≤ _NEAR):
+#     cos(θ₀ + δ), sin(θ₀ + δ) by the addition theorem, cos δ − 1 and sin δ to O(δ⁶), O(δ⁷)
+#     expm1(x₀ + δ) = e₀ + (1 + e₀) expm1(δ),  e₀ = expm1(x₀), expm1(δ) to O(δ⁵)
+#     X^n = X₀^n (1 + ε)^n,  ε = (X − X₀)/X₀, binomial series to O(ε⁵)
+# (truncation ≤ 1e-18 relative: round-off level, and two thirds of the libm calls saved).  A node
+# whose increment is larger, or whose base X is 0 (past θ_f by rounding, a wheel at first touch),
+# calls libm; so does X^n of the slip row when n = n0 + n1 s changes with s.
+_NEAR = 1e-4
+
+# slots of the law's constant vector ``prm`` (built once per law in BekkerLaw.__post_init__)
+_N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO, _V0, _DAMP, _DCOEF = range(16)
+_N_PRM = 16
+# rows of the extras array the compiled law fills (the NumPy path's extras, same order)
+_EXTRAS = ("theta_f", "theta_m", "standstill_factor", "damping_coefficient", "sinkage_predicted")
+# rows of the per-node cache the base row leaves for the two difference rows
+_TH, _CT, _ST, _X, _XN, _XJ, _EJ, _XY, _EY = range(9)
+
+
+def _jit_constants(R: _Rule, standstill_speed: float, damping: float,
+                   damp_coef: float) -> tuple[np.ndarray, np.ndarray]:
+    """(tab, prm) for the compiled kernels: tab (4, 2nq) = P, Q, Wp, Wq of the rule; prm (16,)."""
+    tab = np.ascontiguousarray(np.stack((R.P, R.Q, R.Wp, R.Wq)))
+    prm = np.zeros(_N_PRM)
+    prm[[_N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO]] = (
+        R.n0, R.n1, R.k_c, R.k_phi, R.c, R.tan_phi, R.inv_K, R.inv_K_y, R.c1, R.c2, R.D1, R.D2,
+        R.rho)
+    prm[_V0], prm[_DAMP], prm[_DCOEF] = standstill_speed, damping, damp_coef
+    return tab, prm     # left writeable: Numba's dispatcher takes read-only arrays more slowly
+
+
+@_jit.njit
+def _pow_scalar(x, n):
+    """x ** n as NumPy computes ``array ** python_float`` (sqrt, square and identity fast paths)."""
+    if n == 1.0:
+        return x
+    if n == 0.5:
+        return math.sqrt(x)
+    if n == 2.0:
+        return x * x
+    return x ** n
+
+
+@_jit.njit
+def _cos_sin_near(th, th0, c0, s0):
+    """(cos th, sin th) from c0 = cos th0, s0 = sin th0 (addition theorem, δ = th − th0 small)."""
+    d = th - th0
+    if abs(d) > _NEAR:
+        return math.cos(th), math.sin(th)
+    d2 = d * d
+    cm1 = -d2 * (0.5 - d2 * (1.0 / 24.0))               # cos δ − 1
+    sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0)))
+    return c0 + (c0 * cm1 - s0 * sd), s0 + (s0 * cm1 + c0 * sd)
+
+
+@_jit.njit
+def _expm1_near(x, x0, e0):
+    """expm1(x) from e0 = expm1(x0): e0 + (1 + e0) expm1(x − x0)."""
+    d = x - x0
+    if abs(d) > _NEAR:
+        return math.expm1(x)
+    return e0 + (1.0 + e0) * (d * (1.0 + d * (0.5 + d * (1.0 / 6.0 + d * (1.0 / 24.0)))))
+
+
+@_jit.njit
+def _pow_near(X, X0, p0, n):
+    """``_pow_scalar(X, n)`` from p0 = X0 ** n: p0 (1 + ε)^n, ε = (X − X0)/X0."""
+    if n == 1.0 or n == 0.5 or n == 2.0 or X0 <= 0.0 or abs(X - X0) > _NEAR * X0:
+        return _pow_scalar(X, n)
+    e = (X - X0) / X0
+    t = n * e * (1.0 + (n - 1.0) * 0.5 * e * (1.0 + (n - 2.0) * (1.0 / 3.0) * e *
+                                              (1.0 + (n - 3.0) * 0.25 * e)))
+    return p0 + p0 * t
+
+
+@_jit.njit
+def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ratio, gravity, K,
+                    sig_f, C, near, n_cache):
+    """One row of ``_kernel(..., stacked=True)`` with :func:`_kernel_stacked` and
+    :func:`_lateral_sums`: K[:6] = (F_tau, F_c, F_l, F_n, T, ∂F_l/∂tan β) at sinkage z [m] and
+    slip s; returns (θ_f, θ_m/θ_f, n).
+
+    ``near`` False: the base row; its node values go to the cache C (9, 2nq).  ``near`` True: a
+    difference row, its transcendentals taken from C (see the section comment); X^n only when
+    its exponent n equals ``n_cache``, the base row's.  The front nodes nq … 2nq−1 are visited
+    first (σ kept in ``sig_f``), then the rear nodes nq−1 … 0: rear node k takes σ of its
+    mirror, front node 2nq−1−k (the NumPy kernel's ``sig_front[:, ::-1]``)."""
+    nq = tab.shape[1] // 2
+    cos_f = 1.0 - z / r
+    if cos_f < 0.0:
+        cos_f = 0.0                                      # θ_f ≤ π/2
+    theta_f = math.acos(cos_f)
+    a = prm[_C1] + prm[_C2] * s
+    if clip_ratio:
+        a = min(max(a, _RATIO_MIN), _RATIO_MAX)
+    n1 = prm[_N1]
+    n = prm[_N0] + n1 * s if n1 != 0.0 else prm[_N0]
+    kk = (r ** n if n1 != 0.0 else _pow_scalar(r, n)) * (prm[_KC] / b + prm[_KPHI])
+    pow_near = near and n == n_cache
+    nu = 1.0 - s if s >= 0.0 else 1.0 / max(1.0 + s, _SKID_MIN)
+    rnu = r * nu
+    sin_f = math.sin(theta_f)
+    lat = lateral or bulldozing
+    a_y = abs(rnu * tan_beta) * -prm[_INVKY]
+    bull_k = prm[_D2] * 0.5 * prm[_RHO] * gravity
+    tan_phi, c, m_inv_K = prm[_TANPHI], prm[_C], -prm[_INVK]
+    sc = ss = tc = ts = t1 = me = md = be = bd = 0.0
+    for i in range(2 * nq):
+        k = nq + i if i < nq else 2 * nq - 1 - i
+        th = theta_f * (tab[0, k] + a * tab[1, k])
+        w = theta_f * (tab[2, k] + a * tab[3, k])
+        if near:
+            ct, st = _cos_sin_near(th, C[_TH, k], C[_CT, k], C[_ST, k])
+        else:
+            ct, st = math.cos(th), math.sin(th)
+            C[_TH, k], C[_CT, k], C[_ST, k] = th, ct, st
+        if i < nq:
+            X = ct - cos_f
+            if X < 0.0:
+                X = 0.0                                  # rounding at θ_f
+            if pow_near:
+                Xn = _pow_near(X, C[_X, k], C[_XN, k], n)
+            else:
+                Xn = X ** n if n1 != 0.0 else _pow_scalar(X, n)
+            if not near:
+                C[_X, k], C[_XN, k] = X, Xn
+            sig = Xn * kk
+            sig_f[i] = sig
+        else:
+            sig = sig_f[i - nq]                          # rear node k mirrors front node i − nq
+        tau_max = sig * tan_phi + c
+        dth = theta_f - th                               # θ_f − θ ≥ 0
+        j = dth * r - rnu * (sin_f - st)                 # shear displacement, m
+        xj = abs(j) * m_inv_K
+        if near:
+            ej = _expm1_near(xj, C[_XJ, k], C[_EJ, k])
+        else:
+            ej = math.expm1(xj)
+            C[_XJ, k], C[_EJ, k] = xj, ej
+        tau = math.copysign(ej, j) * tau_max             # Janosi–Hanamoto, odd in j
+        sw, tw = sig * w, tau * w
+        sc += sw * ct
+        ss += sw * st
+        tc += tw * ct
+        ts += tw * st
+        t1 += tw
+        if lat:
+            xy = dth * a_y
+            if near:
+                ey = _expm1_near(xy, C[_XY, k], C[_EY, k])
+            else:
+                ey = math.expm1(xy)                      # −(lateral mobilisation)
+                C[_XY, k], C[_EY, k] = xy, ey
+            e4 = (ey + 1.0) * dth
+            mw = tau_max * w
+            me += mw * ey
+            md += mw * e4
+            if bulldozing:
+                hh = ct - cos_f
+                if hh < 0.0:
+                    hh = 0.0
+                hh *= r                                  # depth of the rim point, m
+                R_b = (hh * bull_k + c) * hh * prm[_D1]
+                bw = R_b * (r - hh * ct) * w
+                be += bw * ey
+                bd += bw * e4
+    rb = r * b
+    K[0] = tc * rb
+    K[1] = ss * rb
+    K[3] = (sc + ts) * rb
+    K[4] = t1 * rb * r
+    K[2] = K[5] = 0.0
+    if lat:
+        if lateral and bulldozing:
+            Il, Id = rb * me + be, rb * md + bd
+        elif lateral:
+            Il, Id = rb * me, rb * md
+        else:
+            Il, Id = be, bd
+        K[2] = (1.0 if tan_beta > 0.0 else (-1.0 if tan_beta < 0.0 else 0.0)) * Il
+        K[5] = abs(rnu) * -prm[_INVKY] * Id
+    return theta_f, a, n
+
+
+@_jit.njit
+def _standstill_scalar(speed, v0):
+    """:func:`standstill_factor` of one speed: (f, df/dspeed)."""
+    x = min(abs(speed) / v0, 1.0)
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x)), 30.0 * x * x * (1.0 - x) * (1.0 - x) / v0
+
+
+@_jit.njit
+def _law_rows(Kd, a_tau, a_c, r, O):
+    """F_t = a_tau F_tau + a_c F_c, F_l, F_n, M_l = r F_t − a_tau T for the value, ∂/∂z and ∂/∂s
+    rows of Kd (3, 5) into O (3, 4) (the NumPy path's O)."""
+    for m in range(3):
+        O[m, 0] = Kd[m, 0] * a_tau + Kd[m, 1] * a_c
+        O[m, 1] = Kd[m, 2]
+        O[m, 2] = Kd[m, 3]
+        O[m, 3] = O[m, 0] * r - Kd[m, 4] * a_tau
+
+
+@_jit.njit
+def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm, lateral,
+                       bulldozing, clip_ratio, lam, G, ext):
+    """Compiled :meth:`BekkerLaw._evaluate_numpy`: lam (nw, 6), G (nw, 6, 6) and the extras rows
+    ext (5, nw) of ``_EXTRAS``, all written (wheel by wheel, the NumPy path's formulas)."""
+    nw = z.shape[0]
+    eps2 = SLIP_EPS * SLIP_EPS
+    v0 = prm[_V0]
+    c_zk = prm[_DCOEF] / math.sqrt(max(gravity, 1e-12))
+    K = np.empty((3, 6))            # kernel rows (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds)
+    Kd = np.empty((3, 5))           # F_tau, F_c, F_l, F_n, T and their ∂/∂z, ∂/∂s
+    O = np.empty((3, 4))            # F_t, F_l, F_n, M_l and their ∂/∂z, ∂/∂s
+    sig_f = np.empty(tab.shape[1] // 2)
+    C = np.empty((9, tab.shape[1]))
+    for i in range(nw):
+        lam[i, :] = 0.0
+        G[i, :, :] = 0.0
+        ri, bi = r[i], b[i]
+        zi = max(z[i], 0.0)
+        v_n = u_c[i, 2]
+        s = max(min(slip[i], 1.0), -1.0)
+        vx = v_x[i]
+        Dl = math.sqrt(vx * vx + eps2)                   # |v_x| regularised as in slip_angle
+        tb = u_c[i, 1] / Dl                              # tan β_C of the rim point
+        V = ri * omega[i]
+        z_p = max(zi - h * v_n, 0.0)                     # predicted end-of-step sinkage
+        c_z = prm[_DAMP] + c_zk * math.sqrt(ri) * (prm[_KC] + bi * prm[_KPHI]) * \
+            _pow_scalar(zi, prm[_N0])                    # damping_coefficient
+        # _slip_jacobian: ∂s/∂v, ∂s/∂V + ∂s/∂v (both 0 where s is clipped) and the direction d
+        drive = abs(V) >= abs(vx)
+        D = V if drive else vx
+        inv = 1.0 / (D * D + eps2)
+        ni = (V - vx) * inv
+        live = 1.0 if abs(ni * D) < 1.0 else 0.0
+        q = ni * (eps2 - D * D) * inv * live
+        s_v = (0.0 if drive else q) - (D * inv) * live
+        d = math.copysign(1.0, D)
+        # standstill factors and their derivatives (exactly 1 and 0 at or above v0, which is
+        # the NumPy path's "moving" branch)
+        speed = math.sqrt(vx * vx + V * V)
+        f, df = _standstill_scalar(speed, v0)
+        gx, dg = _standstill_scalar(vx, v0)
+        a_tau = d * f
+        a_c = -math.copysign(1.0, vx) * gx
+        df_q = df / max(speed, 1e-300)
+        at_vt, at_wl = d * df_q * vx, d * df_q * ri * (vx + V)
+        ac_vt = -dg
+        ac_wl = ac_vt * ri
+        ext[2, i], ext[3, i], ext[4, i] = abs(a_tau), c_z, z_p
+        if not on[i]:
+            theta_f = math.acos(max(1.0 - z_p / ri, 0.0))
+            a = prm[_C1] + prm[_C2] * s
+            if clip_ratio:
+                a = min(max(a, _RATIO_MIN), _RATIO_MAX)
+            ext[0, i], ext[1, i] = theta_f, a * theta_f
+            continue
+        dz = z_p * 1e-6 + 1e-12
+        ds = math.copysign(1e-6, -s)                     # step into [−1, 1]
+        theta_f, a, n = _wong_reece_row(z_p, s, ri, bi, tb, tab, prm, lateral, bulldozing,
+                                        clip_ratio, gravity, K[0], sig_f, C, False, math.nan)
+        _wong_reece_row(z_p + dz, s, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
+                        gravity, K[1], sig_f, C, True, n)
+        _wong_reece_row(z_p, s + ds, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
+                        gravity, K[2], sig_f, C, True, n)
+        ext[0, i], ext[1, i] = theta_f, a * theta_f
+        for k in range(5):
+            Kd[0, k] = K[0, k]
+            Kd[1, k] = (K[1, k] - K[0, k]) / dz
+            Kd[2, k] = (K[2, k] - K[0, k]) / ds
+        _law_rows(Kd, a_tau, a_c, ri, O)
+        # ∂(F_t, F_l, F_n, M_l)/∂u_c into G rows 0, 1, 2, 4; columns 0 v_t, 1 v_l, 2 v_n, 4 ω_l
+        # (v_x = v_t + r ω_l and V = r ω_l: ∂s/∂v_t = s_v, ∂s/∂ω_l = r q; ∂z⁺/∂v_n = −h)
+        for k in range(4):
+            row = 4 if k == 3 else k
+            G[i, row, 0] = O[2, k] * s_v
+            G[i, row, 4] = O[2, k] * (ri * q)
+            G[i, row, 2] = O[1, k] * -h
+        G[i, 2, 2] -= c_z
+        F_tau, F_c, T0 = Kd[0, 0], Kd[0, 1], Kd[0, 4]
+        dFt_vt = F_tau * at_vt + F_c * ac_vt             # through the standstill factors
+        dFt_wl = F_tau * at_wl + F_c * ac_wl
+        G[i, 0, 0] += dFt_vt
+        G[i, 0, 4] += dFt_wl
+        G[i, 4, 0] += ri * dFt_vt - T0 * at_vt
+        G[i, 4, 4] += ri * dFt_wl - T0 * at_wl
+        if lateral or bulldozing:
+            dFl_dtb = K[0, 5] / Dl                       # ∂tan β_C/∂v_l = 1/D
+            G[i, 1, 1] = dFl_dtb
+            b_vx = dFl_dtb * (-tb * vx / Dl)             # ∂F_l/∂v_x through β_C
+            G[i, 1, 0] += b_vx
+            G[i, 1, 4] += b_vx * ri
+        F_n = O[0, 2] - c_z * v_n
+        if F_n > 0.0:
+            lam[i, 2] = F_n
+        else:                                            # a clipped normal force has no derivative
+            G[i, 2, :] = 0.0
+        lam[i, 0], lam[i, 1], lam[i, 4] = O[0, 0], O[0, 1], O[0, 3]
+
+
 # ------------------------------------------------------------------------------------ the law
 @register("bekker")
 @dataclass(frozen=True)
@@ -741,6 +1057,10 @@ class BekkerLaw(ContactLaw):
         rho = (1.0 - special.betainc(0.5, n + 1.0, a * a)) / (1.0 - a)
         object.__setattr__(self, "_damp_coef",
                            2.0 * self.damping_ratio * rho * I_n * math.sqrt(2.0 * (n + 0.5)))
+        tab, prm = _jit_constants(self._rule, float(self.standstill_speed), float(self.damping),
+                                  self._damp_coef)
+        object.__setattr__(self, "_jit_tab", tab)
+        object.__setattr__(self, "_jit_prm", prm)
 
     def damping_coefficient(self, z, r, b, gravity: float = 9.81):
         """c_z [N·s/m] per wheel at sinkage z [m]: ``damping + 2ζ sqrt(k W / g)``.
@@ -758,6 +1078,28 @@ class BekkerLaw(ContactLaw):
             (soil.k_c + b * soil.k_phi) * z ** soil.n
 
     def evaluate(self, problem: ContactProblem, state: Any) -> LawOutput:
+        if _jit.ENABLED:
+            return self._evaluate_compiled(problem)
+        return self._evaluate_numpy(problem)
+
+    def _evaluate_compiled(self, problem: ContactProblem) -> LawOutput:
+        """:meth:`_evaluate_numpy` by the compiled :func:`_bekker_law_kernel` (same results to
+        round-off; ``contact_laws._jit``)."""
+        nw = problem.nw
+        r, b = problem.r, problem.b
+        if getattr(r, "shape", None) != (nw,) or getattr(b, "shape", None) != (nw,):
+            r, b = np.full(nw, r, dtype=float), np.full(nw, b, dtype=float)  # the usual layout
+        lam = np.empty((nw, 6))
+        G = np.empty((nw, 6, 6))
+        ext = np.empty((5, nw))
+        _bekker_law_kernel(float(problem.h), float(problem.gravity), r, b, problem.z, problem.u_c,
+                           problem.slip, problem.v_x, problem.omega, problem.in_contact,
+                           self._jit_tab, self._jit_prm, self.lateral, self.bulldozing,
+                           self._rule.clip_ratio, lam, G, ext)
+        return LawOutput(lam_w=lam, G=G, extras=dict(zip(_EXTRAS, ext)))
+
+    def _evaluate_numpy(self, problem: ContactProblem) -> LawOutput:
+        """The vectorised reference (and the fallback without Numba)."""
         nw = problem.nw
         h = float(problem.h)
         g = float(problem.gravity)
