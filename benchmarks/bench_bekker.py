@@ -3,13 +3,17 @@
     python benchmarks/bench_bekker.py [--repeats N] [--soils dry_sand,lunar_nominal,...]
 
 Prints the machine, then
-1. microseconds for one ``BekkerLaw.evaluate`` on six wheels (forces and G), median of many
-   repeats, for the default parameters and for lateral/bulldozing variants, and the bare kernel;
+1. microseconds for one ``BekkerLaw.evaluate`` on six wheels (forces and G), median and min of
+   many repeats, compiled (``contact_laws._jit``, Numba) and NumPy side by side, for the default
+   parameters, lateral/bulldozing variants and six rocker–bogie wheels (sizes from the URDF), the
+   first call of the compiled kernel in this process (compile, or load from Numba's cache), and
+   the bare NumPy kernel;
 2. the steady-state solve for 10 slips against ``steady_state_reference`` (quad + brentq), side by
    side: times, ratio and the largest relative difference per output column.
 
-Targets (from the issue): one six-wheel evaluation ≤ 100 µs; steady state ≥ 100× faster than the
-quad+root version with the same answer to 0.1 %.  The numbers are measured on the machine the
+Targets (from the issues): one six-wheel evaluation ≤ 100 µs (issue 4), ≤ 20 µs compiled (the
+bekker share of issue 8's 100 µs step); steady state ≥ 100× faster than the quad+root version
+with the same answer to 0.1 %.  The numbers are measured on the machine the
 script runs on; the load average is printed because other work on the machine moves them.
 """
 from __future__ import annotations
@@ -24,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from contact_laws import make_law  # noqa: E402
+from contact_laws import _jit, make_law  # noqa: E402
 from contact_laws.base import ContactProblem  # noqa: E402
 from contact_laws.bekker import steady_state, steady_state_reference, wong_reece  # noqa: E402
 from contact_laws.kinematics import slip_angle, slip_ratio  # noqa: E402
@@ -69,6 +73,33 @@ def six_wheels(nw: int = 6) -> ContactProblem:
                           slip_angle=slip_angle(v_x, u_c[:, 1]))
 
 
+def rocker_bogie_wheels(seed: int = 0) -> ContactProblem:
+    """The six rocker–bogie wheels (radius and width from models/urdf/rocker_bogie.urdf) at
+    h = 1 ms: sinkage 20–30 mm, slips 0.1–0.5, 8–15 cm/s, a little side slip, roll and sinking."""
+    from rover_sim.model import load_rover
+
+    wheels = load_rover(Path(__file__).resolve().parent.parent / "models/urdf/rocker_bogie.urdf").wheels
+    r = np.array([w.radius for w in wheels])
+    b = np.array([w.width for w in wheels])
+    nw = r.size
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(0.1, 0.5, nw)
+    v_x = rng.uniform(0.08, 0.15, nw)
+    omega = v_x / (r * (1 - s))
+    u_c = np.zeros((nw, 6))
+    u_c[:, 0] = v_x - r * omega
+    u_c[:, 1] = rng.uniform(-0.01, 0.01, nw)
+    u_c[:, 2] = rng.uniform(-0.005, 0.002, nw)
+    u_c[:, 3] = rng.uniform(-0.02, 0.02, nw)
+    u_c[:, 4] = omega
+    v_y = u_c[:, 1] - r * u_c[:, 3]
+    z = rng.uniform(0.02, 0.03, nw)
+    return ContactProblem(h=1e-3, t=0.0, r=r, b=b, z=z, in_contact=np.ones(nw, bool), u_c=u_c,
+                          omega=omega, v_x=v_x, v_y=v_y, v_z=u_c[:, 2].copy(),
+                          slip=slip_ratio(v_x, r * omega), slip_angle=slip_angle(v_x, v_y),
+                          depth=z.copy())
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3000, help="evaluations timed per variant")
@@ -79,22 +110,36 @@ def main(argv=None) -> int:
 
     soil = get_soil("dry_sand")
     p = six_wheels()
+    rb = rocker_bogie_wheels()
+    law = make_law("bekker", {}, soil)
+    t0 = time.perf_counter()
+    law._evaluate_compiled(p)
+    first = time.perf_counter() - t0
     print(f"\n1. BekkerLaw.evaluate, {p.nw} wheels, soil dry_sand, h = {p.h} s "
-          f"(forces + G = ∂lam_w/∂u_c), {args.repeats} repeats")
-    print(f"   {'variant':52s} {'median µs':>10s} {'min µs':>8s} {'p90 µs':>8s}")
-    variants = [("default (lateral on, bulldozing off)", {}),
-                ("lateral off", {"lateral": False}),
-                ("lateral + bulldozing", {"bulldozing": True}),
-                ("default, n_quad = 16", {"n_quad": 16})]
-    for label, params in variants:
+          f"(forces + G = ∂lam_w/∂u_c), {args.repeats} repeats; compiled path "
+          f"{'ON' if _jit.ENABLED else 'OFF (ROVER_SIM_JIT=0 or no Numba: plain Python)'}")
+    print(f"   {'':56s} {'compiled µs':>17s}   {'NumPy µs':>15s}")
+    print(f"   {'variant':56s} {'median':>8s} {'min':>8s}   {'median':>7s} {'min':>7s} {'ratio':>6s}")
+    variants = [("default (lateral on, bulldozing off)", {}, p),
+                ("lateral off", {"lateral": False}, p),
+                ("lateral + bulldozing", {"bulldozing": True}, p),
+                ("default, n_quad = 16", {"n_quad": 16}, p),
+                ("rocker-bogie wheels (URDF), h = 1 ms", {}, rb),
+                ("rocker-bogie, bulldozing + rebound 0.3", {"bulldozing": True, "rear_ratio": 0.3}, rb)]
+    for label, params, prob in variants:
         law = make_law("bekker", params, soil)
-        med, lo, p90 = timed(lambda: law.evaluate(p, None), args.repeats)
-        print(f"   {label + f' (n_quad {law.n_quad})':52s} {med * 1e6:10.1f} {lo * 1e6:8.1f} {p90 * 1e6:8.1f}")
+        cm, cl, _ = timed(lambda: law._evaluate_compiled(prob), args.repeats)
+        nm, nl, _ = timed(lambda: law._evaluate_numpy(prob), max(args.repeats // 5, 20))
+        print(f"   {label + f' (n_quad {law.n_quad})':56s} {cm * 1e6:8.1f} {cl * 1e6:8.1f}   "
+              f"{nm * 1e6:7.1f} {nl * 1e6:7.1f} {nm / cm:6.1f}")
+    print(f"   first compiled call in this process (compile, or load from Numba's cache): "
+          f"{first * 1e3:.0f} ms")
     law = make_law("bekker", {}, soil)
     med, lo, p90 = timed(lambda: wong_reece(p.z, p.slip, p.r, p.b, soil, beta=p.slip_angle,
                                             n_quad=law.n_quad, lateral=True), args.repeats)
-    print(f"   {'bare kernel wong_reece (forces only, lateral)':52s} {med * 1e6:10.1f} {lo * 1e6:8.1f} {p90 * 1e6:8.1f}")
-    print("   target: ≤ 100 µs per six-wheel evaluation")
+    print(f"   {'bare NumPy kernel wong_reece (forces only, lateral)':52s} median {med * 1e6:.1f}, "
+          f"min {lo * 1e6:.1f} µs")
+    print("   targets: ≤ 100 µs per six-wheel evaluation (NumPy); ≤ 20 µs compiled")
 
     slips = np.linspace(-0.5, 0.9, 10)
     r, b, W = 0.15, 0.10, 100.0
