@@ -865,6 +865,12 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
     """Compiled :meth:`BekkerLaw._evaluate_numpy`: lam (nw, 6), G (nw, 6, 6) and the extras rows
     ext (5, nw) of ``_EXTRAS``, all written (wheel by wheel, the NumPy path's formulas)."""
     nw = z.shape[0]
+    # no bounds checks below: check the shapes once (the arrays may differ in layout)
+    if r.shape[0] != nw or b.shape[0] != nw or slip.shape[0] != nw or v_x.shape[0] != nw or \
+            omega.shape[0] != nw or on.shape[0] != nw:
+        raise ValueError("per-wheel arrays of the ContactProblem differ in length")
+    if u_c.shape[0] != nw or u_c.shape[1] != 6:
+        raise ValueError("u_c must be (nw, 6)")
     eps2 = SLIP_EPS * SLIP_EPS
     v0 = prm[_V0]
     c_zk = prm[_DCOEF] / math.sqrt(max(gravity, 1e-12))

@@ -373,6 +373,29 @@ def test_scalar_wheel_size_is_broadcast_like_numpy():
     assert np.array_equal(L._evaluate_compiled(p).lam_w, L._evaluate_compiled(base).lam_w)
 
 
+def test_any_array_layout_gives_the_same_result():
+    """Views and Fortran order (as a contact module may hand over) compile to another
+    specialisation of the kernel and give bit-identical results."""
+    L = law(bulldozing=True)
+    r = np.full(4, 0.125)
+    u = rolling_u(0.1 * np.ones(4), [0.2, -0.2, 0.5, 0.0], r, v_l=0.01, v_n=-0.002)
+    p = problem_from_u(u, np.full(4, 0.02), r, 0.16)
+    q = dataclasses.replace(p, u_c=np.asfortranarray(p.u_c), omega=p.u_c[:, 4],
+                            v_x=np.repeat(p.v_x, 2)[::2])
+    A, B = L._evaluate_compiled(p), L._evaluate_compiled(q)
+    assert np.array_equal(A.lam_w, B.lam_w) and np.array_equal(A.G, B.G)
+
+
+def test_inconsistent_problem_arrays_raise_instead_of_reading_past_them():
+    L = law()
+    u = rolling_u(0.1 * np.ones(3), [0.2, -0.2, 0.5], 0.15)
+    p = problem_from_u(u, np.full(3, 0.02), 0.15, 0.1)
+    for bad in ({"u_c": u[:2]}, {"u_c": u[:, :5]}, {"slip": p.slip[:2]}, {"omega": p.omega[:1]},
+                {"in_contact": p.in_contact[:2]}):
+        with pytest.raises(ValueError):
+            L._evaluate_compiled(dataclasses.replace(p, **bad))
+
+
 @pytest.mark.skipif(not COMPILED, reason="Numba not available or ROVER_SIM_JIT=0")
 def test_kernel_is_compiled_when_enabled():
     assert hasattr(bekker._bekker_law_kernel, "signatures")
