@@ -58,6 +58,13 @@ from . import _jit
 from .base import ConstraintRows, ContactLaw, ContactProblem, LawOutput, check_range, param, register
 
 
+def _as_floats(law, names) -> None:
+    """Store the named (validated) parameters as Python floats: an integer from a scenario file
+    (``k_n = 100000``) would otherwise make Numba compile a second version of the kernel."""
+    for name in names:
+        object.__setattr__(law, name, float(getattr(law, name)))
+
+
 @register("ideal_rolling")
 @dataclass(frozen=True)
 class IdealRolling(ContactLaw):
@@ -68,6 +75,7 @@ class IdealRolling(ContactLaw):
     def __post_init__(self):
         check_range("baumgarte", self.baumgarte, 0.0, 1.0)
         check_range("margin", self.margin, 0.0)
+        _as_floats(self, ("baumgarte", "margin"))
 
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
         if not _jit.ENABLED:
@@ -107,6 +115,7 @@ class ViscoElastic(ContactLaw):
             check_range(name, getattr(self, name), 0.0, lo_open=True)
         for name in ("d_t", "d_l", "d_n"):
             check_range(name, getattr(self, name), 0.0)
+        _as_floats(self, ("k_t", "k_l", "k_n", "d_t", "d_l", "d_n"))
 
     def initial_state(self, nw: int):
         return np.zeros((nw, 2))  # m, tangential deflections δ_t, δ_l
@@ -177,6 +186,7 @@ class Coulomb(ContactLaw):
         check_range("slip_tol", self.slip_tol, 0.0)
         check_range("k_t", self.k_t, 0.0, lo_open=True)
         check_range("d_t", self.d_t, 0.0)
+        _as_floats(self, ("mu", "k_n", "d_n", "k_t", "d_t", "slip_tol", "direction_tol"))
 
     def initial_state(self, nw: int):
         # anchor deflection δ [m]; and the last step's slip direction of sliding wheels (zero for

@@ -423,3 +423,21 @@ def test_recorded_visco_and_rolling(law_name):
         else:
             for name in ("mask", "target", "unilateral"):
                 assert_elementwise(getattr(a.rows, name), getattr(b.rows, name))
+
+
+def test_integer_parameters_reuse_the_compiled_kernels():
+    """``k_n = 100000`` from a TOML file is stored as a float: no second compilation."""
+    rng = np.random.default_rng(11)
+    p, state = random_problem(rng, 3, contact_p=1.0)
+    cases = [("coulomb", {"mu": 1, "k_n": 100000, "d_t": 0}, state, S._coulomb_evaluate_kernel),
+             ("visco_elastic", {"k_n": 100000, "d_t": 0}, np.zeros((3, 2)), S._visco_elastic_kernel),
+             ("ideal_rolling", {"baumgarte": 1, "margin": 0}, None, S._ideal_rolling_kernel)]
+    for name, params, st_, kernel in cases:
+        make_law(name).evaluate(p, st_)          # the float version, compiled or from the cache
+        n_sig = len(kernel.signatures)
+        law = make_law(name, params)
+        assert all(type(getattr(law, k)) is float for k in params)
+        lam = law.evaluate(p, st_).lam_w
+        assert len(kernel.signatures) == n_sig
+        ref = law.evaluate_numpy(p, st_).lam_w
+        assert np.abs(lam - ref).max() <= TOL["lam_rel"] * max(np.abs(ref).max(), 1e-300)
