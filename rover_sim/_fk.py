@@ -1,9 +1,10 @@
 """Compiled forward kinematics of the joints that carry the wheels (for :mod:`rover_sim.contact`).
 
-Reading ``data.oMi[j].homogeneous`` for six wheels costs more (≈ 4 µs of Python objects) than the
-whole compiled contact kernel, so the kernel recomputes the placements it needs from ``q`` along
-the kinematic chain, with the constants Pinocchio holds (``jointPlacements``, ``parents``, joint
-types and axes), read once here.
+Reading ``data.oMi[j].homogeneous`` for six wheels costs more (≈ 3.5 µs of Python objects, and
+≈ 1.7 µs to stack them) than the whole compiled contact kernel, so the kernel recomputes the
+placements it needs from ``q`` along the kinematic chain (≈ 0.3 µs for the rocker–bogie's 15
+joints), with the constants Pinocchio holds (``jointPlacements``, ``parents``, joint types and
+axes), read once here.
 
 For joint j with parent p(j), constant placement ``ᵖM_j = (R_j, p_j)`` and joint motion
 ``M_j(q) = (R_q, p_q)``, as Pinocchio's ``forwardKinematics``:
@@ -95,17 +96,16 @@ class KinematicChain:
         for a in (self.ci, self.cf, self.slot):
             a.flags.writeable = False
 
-    def all_placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations (n, 3, 3) and origins (n, 3) of every chain joint at q."""
-        n = self.ci.shape[0]
-        R, p = np.empty((n, 3, 3)), np.empty((n, 3))
-        fk_placements(np.ascontiguousarray(q, dtype=float), self.ci, self.cf, R, p)
-        return R, p
+    def all_placements(self, q: np.ndarray) -> np.ndarray:
+        """``[R | p]`` (n, 3, 4): world rotation and origin of every chain joint at q."""
+        M = np.empty((self.ci.shape[0], 3, 4))
+        fk_placements(np.ascontiguousarray(q, dtype=float), self.ci, self.cf, M)
+        return M
 
     def placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (k, 3, 3) and origins (k, 3) of the ``joint_ids`` at q."""
-        R, p = self.all_placements(q)
-        return R[self.slot], p[self.slot]
+        M = self.all_placements(q)[self.slot]
+        return M[:, :, :3], M[:, :, 3]
 
 
 def _axis(jm, kind: int) -> np.ndarray:
@@ -167,8 +167,8 @@ def _quat(x, y, z, w):
 
 
 @njit
-def fk_placements(q, ci, cf, R_out, p_out):
-    """World placements of every chain joint at q: ``R_out`` (n, 3, 3), ``p_out`` (n, 3).
+def fk_placements(q, ci, cf, M_out):
+    """World placements of every chain joint at q: ``M_out[k] = [R | p]`` (n, 3, 4).
 
     Mirrors Pinocchio's ``forwardKinematics`` (module docstring) for the joints in ``ci``.
     Scalars and tuples only: an array view inside the loop costs a reference count update."""
@@ -180,9 +180,9 @@ def fk_placements(q, ci, cf, R_out, p_out):
             P = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
             A = Rj
         else:
-            P = (R_out[parent, 0, 0], R_out[parent, 0, 1], R_out[parent, 0, 2],
-                 R_out[parent, 1, 0], R_out[parent, 1, 1], R_out[parent, 1, 2],
-                 R_out[parent, 2, 0], R_out[parent, 2, 1], R_out[parent, 2, 2])
+            P = (M_out[parent, 0, 0], M_out[parent, 0, 1], M_out[parent, 0, 2],
+                 M_out[parent, 1, 0], M_out[parent, 1, 1], M_out[parent, 1, 2],
+                 M_out[parent, 2, 0], M_out[parent, 2, 1], M_out[parent, 2, 2])
             A = P if ci[k, K_ROT_ID] else _mul33(P, Rj)     # R_o R_j
         ax, ay, az = cf[k, F_A], cf[k, F_A + 1], cf[k, F_A + 2]
         pq0 = pq1 = pq2 = 0.0                                # p_q, m
@@ -204,10 +204,9 @@ def fk_placements(q, ci, cf, R_out, p_out):
         l1 = (Rj[3] * pq0 + Rj[4] * pq1 + Rj[5] * pq2) + cf[k, F_P + 1]
         l2 = (Rj[6] * pq0 + Rj[7] * pq1 + Rj[8] * pq2) + cf[k, F_P + 2]
         if parent >= 0:
-            l0, l1, l2 = ((P[0] * l0 + P[1] * l1 + P[2] * l2) + p_out[parent, 0],
-                          (P[3] * l0 + P[4] * l1 + P[5] * l2) + p_out[parent, 1],
-                          (P[6] * l0 + P[7] * l1 + P[8] * l2) + p_out[parent, 2])
-        R_out[k, 0, 0], R_out[k, 0, 1], R_out[k, 0, 2] = R[0], R[1], R[2]
-        R_out[k, 1, 0], R_out[k, 1, 1], R_out[k, 1, 2] = R[3], R[4], R[5]
-        R_out[k, 2, 0], R_out[k, 2, 1], R_out[k, 2, 2] = R[6], R[7], R[8]
-        p_out[k, 0], p_out[k, 1], p_out[k, 2] = l0, l1, l2
+            l0, l1, l2 = ((P[0] * l0 + P[1] * l1 + P[2] * l2) + M_out[parent, 0, 3],
+                          (P[3] * l0 + P[4] * l1 + P[5] * l2) + M_out[parent, 1, 3],
+                          (P[6] * l0 + P[7] * l1 + P[8] * l2) + M_out[parent, 2, 3])
+        M_out[k, 0, 0], M_out[k, 0, 1], M_out[k, 0, 2], M_out[k, 0, 3] = R[0], R[1], R[2], l0
+        M_out[k, 1, 0], M_out[k, 1, 1], M_out[k, 1, 2], M_out[k, 1, 3] = R[3], R[4], R[5], l1
+        M_out[k, 2, 0], M_out[k, 2, 1], M_out[k, 2, 2], M_out[k, 2, 3] = R[6], R[7], R[8], l2

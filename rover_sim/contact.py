@@ -17,6 +17,13 @@ C's axes.  With ``J_O = [J_v; J_ω]`` the world-aligned Jacobian of O,
 forward speed of the centre is ``v_x = v_t + r ω_l``, so pure rolling is ``v_t = 0``.  The slip
 ratio and slip angle follow :mod:`contact_laws.kinematics`.  A wrench ``lam_w`` at C in C's axes
 enters the dynamics as ``A_wᵀ lam_w``.
+
+Two implementations of the same arithmetic: ``WheelContact._compute_numpy``, vectorised over the
+wheels, is the reference and the path without Numba (``ROVER_SIM_JIT=0``); the compiled kernel
+:func:`_fill` loops over wheels and Jacobian columns with scalars, used when
+``contact_laws._jit.ENABLED``.  Given q, it computes the wheel placements itself
+(:mod:`rover_sim._fk`) rather than read ``data.oMi``.  They agree to round-off (~1e-15 relative,
+tests/test_contact_jit.py).
 """
 from __future__ import annotations
 
@@ -38,7 +45,10 @@ from .terrain import Terrain
 
 @dataclass
 class ContactState:
-    """Per-wheel contact quantities at one (q, v)."""
+    """Per-wheel contact quantities at one (q, v).
+
+    The compiled path builds it with positional arguments: keep the field order in step with
+    ``WheelContact.compute``."""
 
     W_p_O: np.ndarray      # (nw, 3) wheel centres, world, m
     W_p_C: np.ndarray      # (nw, 3) contact-frame origins, world, m
@@ -80,10 +90,13 @@ class WheelContact:
     columns that support the body; a (nw, nv) support mask selects them, so no per-wheel
     Jacobian call is needed.
 
-    Speed (this runs every step): the per-step work is a fixed, short sequence of NumPy calls on
-    (nw, ·) arrays; what does not change is prepared here (support masks, whether the wheel
-    centres sit at the joint origins and the axles along a joint-frame axis, and the normal of a
-    terrain whose normal is constant: :class:`~rover_sim.terrain.Flat`, :class:`~rover_sim.terrain.Slope`).
+    Speed (this runs every step): what does not change is prepared here (support masks, whether
+    the wheel centres sit at the joint origins and the axles along a joint-frame axis, the normal
+    of a terrain whose normal is constant: :class:`~rover_sim.terrain.Flat`,
+    :class:`~rover_sim.terrain.Slope`, and the compiled path's tables).  The NumPy path is a
+    fixed, short sequence of NumPy calls on (nw, ·) arrays (≈ 50 µs for six wheels); the compiled
+    path is one kernel call with q on a plane (≈ 5 µs, of which ≈ 2 µs is making the 14 arrays of
+    the :class:`ContactState`), and reads ``data.oMi`` (+ ≈ 5 µs) without q.
     """
 
     def __init__(self, model: RoverModel, terrain: Terrain):
@@ -164,14 +177,14 @@ class WheelContact:
             tf[nc + nw, WP_N0:WP_N0 + 3] = self._n_const[0]
             tf[nc + nw, WP_Z0:WP_GY + 1] = terrain.z0, gx[0], gy[0]
         # left writeable: Numba's dispatcher takes read-only arrays ~0.04 µs slower each
-        self._ti, self._tf, self._slot, self._n_slot = ti, tf, slot, int(slot.max()) + 1
+        self._ti, self._tf, self._slot = ti, tf, slot
         self._fk_plane = self._plane and self._chain is not None
-        self._nw, self._pd, self._Jw = nw, None, None
+        self._pd = self._Jw = None
         sizes = [6 * nw * nv, 6 * nw, 9 * nw, 3 * nw, 3 * nw] + [nw] * len(_SCALARS)
         ends = np.cumsum(sizes)
-        self._slices = tuple(slice(int(e - n), int(e)) for n, e in zip(sizes, ends))
-        self._shapes = ((6 * nw, nv), (nw, 6), (nw, 3, 3), (nw, 3))
-        self._n_out = int(ends[-1])
+        slices = tuple(slice(int(e - n), int(e)) for n, e in zip(sizes, ends))
+        shapes = ((6 * nw, nv), (nw, 6), (nw, 3, 3), (nw, 3))
+        self._layout = (int(ends[-1]), nw, ti, tf) + slices + shapes
         self._compiled = True
 
     def _homogeneous(self, data: RoverData) -> np.ndarray:
@@ -213,45 +226,39 @@ class WheelContact:
         pd = data.pin_data
         if pd is not self._pd:  # data.J is a view of Pinocchio's storage, fixed for one Data
             self._pd, self._Jw = pd, pd.J
-        out = np.empty(self._n_out)
-        inc = np.empty(self._nw, np.bool_)
+        # everything this needs in one attribute: each Python lookup costs ~25 ns
+        (n_out, nw, ti, tf, sA, su, sR, sO, sC, s0, s1, s2, s3, s4, s5, s6, s7,
+         shA, shu, shR, shp) = self._layout
+        out = _empty(n_out)
+        inc = _empty(nw, _bool)
         if q is not None and self._fk_plane:
-            err = _contact_q_plane(q, v, self._Jw, self._ti, self._tf, out, inc)
+            err = _contact_q_plane(q, v, self._Jw, ti, tf, out, inc)
         else:
             err = self._compute_placed(data, v, q, out, inc)
         if err > _Q_TOL:
             raise ValueError(f"WheelContact.compute: q is not the configuration of the last "
                              f"data.compute(q, v) (wheel joint columns of data.J off by {err:.1e})")
-        return self._state(out, inc)
+        # the fields as views of the kernel's buffer (layout above _fill), positional arguments
+        # in the order of the fields (half the cost of keywords)
+        return ContactState(out[sO].reshape(shp), out[sC].reshape(shp), out[sR].reshape(shR),
+                            out[s0], out[s1], inc, out[sA].reshape(shA), out[su].reshape(shu),
+                            out[s2], out[s3], out[s4], out[s5], out[s6], out[s7])
 
     def _compute_placed(self, data: RoverData, v: np.ndarray, q, out, inc) -> float:
         """Compiled geometry from placements given to the kernel: from ``_fk`` with q and a
         compiled chain, from ``data.oMi`` otherwise; the terrain asked in Python unless a plane."""
-        if q is not None and self._chain is not None:
-            R_all, p_all = self._chain.all_placements(q)
-        else:
-            H = self._homogeneous(data)
-            R_all, p_all = np.empty((self._n_slot, 3, 3)), np.empty((self._n_slot, 3))
-            R_all[self._slot], p_all[self._slot] = H[:, :3, :3], H[:, :3, 3]
+        by_slot = q is not None and self._chain is not None
+        M = self._chain.all_placements(q) if by_slot else self._homogeneous(data)
         if self._plane:
             n_w, H_w = _NO_N, _NO_H
         else:
-            R, p = R_all[self._slot], p_all[self._slot]
-            W_p_O = p + (R @ self._J_p_O[:, :, None])[:, :, 0]
+            M_w = M[self._slot] if by_slot else M
+            W_p_O = M_w[:, :3, 3] + (M_w[:, :3, :3] @ self._J_p_O[:, :, None])[:, :, 0]
             x, y = W_p_O[:, 0], W_p_O[:, 1]
             n_w = np.ascontiguousarray(self.terrain.normal(x, y), dtype=float)
             H_w = np.ascontiguousarray(self.terrain.height(x, y), dtype=float)
-        return _contact_placed(R_all, p_all, n_w, H_w, self._plane, v, self._Jw, self._ti,
+        return _contact_placed(M, by_slot, n_w, H_w, self._plane, v, self._Jw, self._ti,
                                self._tf, out, inc)
-
-    def _state(self, out: np.ndarray, inc: np.ndarray) -> ContactState:
-        """The fields as views of the kernel's buffer (layout above :func:`_fill`); positional
-        arguments, in the order of the fields (half the cost of keywords)."""
-        s, (sh_A, sh_u, sh_R, sh_p) = self._slices, self._shapes
-        return ContactState(
-            out[s[3]].reshape(sh_p), out[s[4]].reshape(sh_p), out[s[2]].reshape(sh_R),
-            out[s[5]], out[s[6]], inc, out[s[0]].reshape(sh_A), out[s[1]].reshape(sh_u),
-            out[s[7]], out[s[8]], out[s[9]], out[s[10]], out[s[11]], out[s[12]])
 
     def _compute_numpy(self, data: RoverData, v: np.ndarray) -> ContactState:
         """The vectorised NumPy reference (and the path without Numba)."""
@@ -335,14 +342,16 @@ WP_N0, WP_Z0, WP_GX, WP_GY = 0, 3, 4, 5
 _Q_TOL = 1e-9
 _NO_N = np.zeros((0, 3))
 _NO_H = np.zeros(0)
+_empty, _bool = np.empty, np.bool_
 
 
 @njit
-def _fill(R_all, p_all, n_w, H_w, plane, ti, tf, v, J, out, inc):
+def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
     """Mirrors :meth:`WheelContact._compute_numpy` wheel by wheel; returns the q-check residual.
 
-    ``R_all, p_all``: joint placements, rows as the chain (``WI_SLOT``); ``n_w, H_w``: normal
-    and height under each wheel centre, unless ``plane`` (then the plane row of ``tf``).  Per
+    ``M[k, :3, :4] = [R | p]``: joint placements, the chain's rows (``WI_SLOT``) if ``by_slot``,
+    else one per wheel (``data.oMi`` homogeneous matrices); ``n_w, H_w``: normal and height
+    under each wheel centre, unless ``plane`` (then the plane row of ``tf``).  Per
     wheel: O = p + R J_p_O, a = R J_axis, t = unit(a × n) (e_x if ‖a × n‖ ≤ 1e-9), l = n × t,
     C = O − r n, depth = (S − C)·n with S = (x_O, y_O, H); each supporting column c of
     J = [J_v; J_ω] gives A_w = [R_Cᵀ (J_v − C × J_ω); R_Cᵀ J_ω], the others 0; u_c = A_w v over
@@ -358,11 +367,10 @@ def _fill(R_all, p_all, n_w, H_w, plane, ti, tf, v, J, out, inc):
     err = 0.0
     for i in range(nw):
         wi, wf = 1 + nc + i, nc + i
-        s = ti[wi, WI_SLOT]
-        R00, R01, R02 = R_all[s, 0, 0], R_all[s, 0, 1], R_all[s, 0, 2]
-        R10, R11, R12 = R_all[s, 1, 0], R_all[s, 1, 1], R_all[s, 1, 2]
-        R20, R21, R22 = R_all[s, 2, 0], R_all[s, 2, 1], R_all[s, 2, 2]
-        p0, p1, p2 = p_all[s, 0], p_all[s, 1], p_all[s, 2]
+        s = ti[wi, WI_SLOT] if by_slot else i
+        R00, R01, R02, p0 = M[s, 0, 0], M[s, 0, 1], M[s, 0, 2], M[s, 0, 3]
+        R10, R11, R12, p1 = M[s, 1, 0], M[s, 1, 1], M[s, 1, 2], M[s, 1, 3]
+        R20, R21, R22, p2 = M[s, 2, 0], M[s, 2, 1], M[s, 2, 2], M[s, 2, 3]
         j0, j1, j2 = tf[wf, WF_PO], tf[wf, WF_PO + 1], tf[wf, WF_PO + 2]
         e0, e1, e2 = tf[wf, WF_AX], tf[wf, WF_AX + 1], tf[wf, WF_AX + 2]
         r = tf[wf, WF_R]
@@ -474,13 +482,12 @@ def _contact_q_plane(q, v, J, ti, tf, out, inc):
     """Forward kinematics from q (:func:`rover_sim._fk.fk_placements`) and :func:`_fill` on a
     plane, in one call."""
     nc = ti[0, 0]
-    R_all = np.empty((nc, 3, 3))
-    p_all = np.empty((nc, 3))
-    fk_placements(q, ti[1:1 + nc, :N_INT], tf[:nc, :N_FLOAT], R_all, p_all)
-    return _fill(R_all, p_all, np.empty((0, 3)), np.empty(0), True, ti, tf, v, J, out, inc)
+    M = np.empty((nc, 3, 4))
+    fk_placements(q, ti[1:1 + nc, :N_INT], tf[:nc, :N_FLOAT], M)
+    return _fill(M, True, np.empty((0, 3)), np.empty(0), True, ti, tf, v, J, out, inc)
 
 
 @njit
-def _contact_placed(R_all, p_all, n_w, H_w, plane, v, J, ti, tf, out, inc):
+def _contact_placed(M, by_slot, n_w, H_w, plane, v, J, ti, tf, out, inc):
     """:func:`_fill` from placements computed outside (``data.oMi`` or the FK kernel)."""
-    return _fill(R_all, p_all, n_w, H_w, plane, ti, tf, v, J, out, inc)
+    return _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc)
