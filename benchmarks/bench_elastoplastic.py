@@ -7,7 +7,8 @@
    oscillation so that the state keeps changing (loading, unloading, remoulding), h = 1 ms; the
    ``bekker`` law on the same problems for reference.
 2. Recorded: the ContactProblems of a real run (rocker–bogie, scenarios/rocker_bogie_flat_sand.toml
-   with ``--law elastoplastic``, t = 1.0–1.6 s: driving, 22–26 mm sinkage), replayed open loop.
+   with ``--law elastoplastic``, t = 1.6–2.2 s: driving at full wheel speed, 22–26 mm sinkage;
+   the state ``run_benchmarks.bench_step`` times), replayed open loop.
 3. Numba compile time of the two kernels: the first evaluate + advance in a fresh process with an
    empty cache (``NUMBA_CACHE_DIR`` a new temporary directory), and with the cache written by it.
 4. ``--whole-step``: the whole simulator step of that scenario (``run_benchmarks.bench_step``),
@@ -81,7 +82,7 @@ class _Recorder:
         return new
 
 
-def record_run(t_from: float = 1.0, t_to: float = 1.6):
+def record_run(t_from: float = 1.6, t_to: float = 2.2):
     """The law, its state at ``t_from`` and the (problem, u_next) of every step to ``t_to``."""
     from rover_sim.scenario import build, load_scenario
 
@@ -209,7 +210,7 @@ def main() -> None:
     print(f"  compiled / NumPy: {t_jit / t_np:.3f} (×{t_np / t_jit:.1f} faster, CPU time); "
           f"{load()}")
 
-    print("\n2. recorded rocker–bogie run (flat sand, t = 1.0–1.6 s, 600 steps), evaluate + advance:")
+    print("\n2. recorded rocker–bogie run (flat sand, t = 1.6–2.2 s, 600 steps), evaluate + advance:")
     law, start, steps = record_run()
     w_np, c_np = time_chain(law, start, steps, False, a.repeat)
     w_j, c_j = time_chain(law, start, steps, True, a.repeat)
