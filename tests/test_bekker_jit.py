@@ -10,13 +10,16 @@ What "round-off" means here.  lam_w and the extras are sums over the quadrature 
 in another order: they agree to ~1e-15 of the wheel's largest wrench entry.  The columns of G that
 come from the kernel's forward differences (∂/∂z with step dz ≈ 1e-6 z⁺, ∂/∂s with step 1e-6)
 carry the round-off of the kernel values divided by the step, in both paths alike; where the
-difference cancels (drawbar pull near its maximum over slip, M_l = r F_t − T, shallow sinkage)
-that floor exceeds 1e-13 of the entry.  So G is checked against
+difference cancels (drawbar pull near its maximum over slip, M_l = r F_t − T in skid) or the
+kernel's own rounding grows (shallow sinkage) that floor exceeds 1e-13 of the entry (on rocker–
+bogie states it is ~1e-8 of the row; the vertical entry G[:, 2, 2] agrees to ~1e-11).  So G is
+checked against
 
     |G_jit − G_numpy| ≤ G_rel · max|G row| + G_fd_eps · floor,
 
 with ``floor`` the forward-difference round-off floor of :func:`fd_floor` (derived there, not
-fitted: the measured ratio to it is ≤ 3e-16 over 9000 random wheels, i.e. about one ε).
+fitted: the measured ratio to it is ≤ 3.4e-16 over ~10 000 random wheels, about three units of
+round-off, 1.1e-16).
 """
 from __future__ import annotations
 
