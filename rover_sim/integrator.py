@@ -470,7 +470,7 @@ class Simulator:
         h = self.h
         M_t, c = self.data.compute(q, v)
         clock.lap("dynamics")
-        cs = self.contact.compute(self.data, v)
+        cs = self.contact.compute(self.data, v, q)
         clock.lap("contact")
         f, D, A_J, b_J = self._actuation(t, q, v)
         M_t.flat[::M_t.shape[0] + 1] += h * D
@@ -504,7 +504,7 @@ class Simulator:
         pin.computeAllTerms(self.model.pin_model, pd, q, v)   # M (upper triangle), nle, FK, J
         M, c = pd.M, pd.nle                                    # views: read before the next call
         clock.lap("dynamics")
-        cs = self.contact.compute(self.data, v)
+        cs = self.contact.compute(self.data, v, q)
         clock.lap("contact")
         f, D, A_J, b_J = self._actuation_compiled(t, q, v)
         dyn = _CompiledDynamics(M, c, f, D, h, cs.A_w, A_J, b_J, v) if self.law.needs_dynamics else None
