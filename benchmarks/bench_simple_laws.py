@@ -107,7 +107,7 @@ def per_call(fn, records, repeats: int) -> tuple[float, float]:
 
 
 def runners(law):
-    ev_np = getattr(law, "evaluate_numpy")
+    ev_np = law.evaluate_numpy
     adv_np = getattr(law, "advance_numpy", law.advance)
 
     def compiled(records):
@@ -180,8 +180,9 @@ def main(argv=None) -> int:
     if not _jit.ENABLED:
         print("Numba is not available (or ROVER_SIM_JIT=0): nothing compiled to compare")
         return 1
-    print(f"\nevaluate + advance per step, µs (mean over the recorded steps, best of {args.repeats} "
-          f"passes); every {EVERY}th step recorded; coulomb excludes the Delassus build")
+    print(f"\nevaluate + advance per step, µs (mean over the recorded steps, best of "
+          f"{args.repeats} passes); every {EVERY}th step recorded; coulomb excludes the Delassus "
+          "build")
     print(f"{'rover':13s} {'law':14s} {'h':>6s} {'nw':>3s} {'steps':>5s} {'NumPy':>8s} {'CPU':>8s} "
           f"{'compiled':>9s} {'CPU':>7s} {'speed-up':>8s}   coulomb: solves/step, fallback")
     for rover in ROVERS:
@@ -193,7 +194,8 @@ def main(argv=None) -> int:
             jit_wall, jit_cpu = per_call(compiled, records, args.repeats)
             extra = ""
             if name == "coulomb":
-                stats = [law.active_set_compiled(p, s) for p, s, _, _ in records if p.in_contact.any()]
+                stats = [law.active_set_compiled(p, s) for p, s, _, _ in records
+                         if p.in_contact.any()]
                 solves = np.mean([st[3] for st in stats])
                 fallback = np.mean([st[4] for st in stats])
                 extra = f"   {solves:.2f}, {100 * fallback:.1f} %"

@@ -123,9 +123,11 @@ class ViscoElastic(ContactLaw):
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
         if not _jit.ENABLED:
             return self.evaluate_numpy(problem, state)
-        lam, G = _visco_elastic_kernel(problem.z, problem.u_c, problem.in_contact, state,
-                                       problem.h, self.k_t, self.k_l, self.k_n, self.d_t,
-                                       self.d_l, self.d_n)
+        lam, G, ok = _visco_elastic_kernel(problem.z, problem.u_c, problem.in_contact, state,
+                                           problem.h, self.k_t, self.k_l, self.k_n, self.d_t,
+                                           self.d_l, self.d_n)
+        if not ok:
+            _raise(_BAD_SHAPE)
         return LawOutput(lam_w=lam, G=G)
 
     def evaluate_numpy(self, problem: ContactProblem, state) -> LawOutput:
@@ -149,7 +151,10 @@ class ViscoElastic(ContactLaw):
     def advance(self, problem, state, u_next, lam_applied):
         if not _jit.ENABLED:
             return self.advance_numpy(problem, state, u_next, lam_applied)
-        return _visco_elastic_advance_kernel(state, u_next, problem.in_contact, problem.h)
+        delta, ok = _visco_elastic_advance_kernel(state, u_next, problem.in_contact, problem.h)
+        if not ok:
+            _raise(_BAD_SHAPE)
+        return delta
 
     def advance_numpy(self, problem, state, u_next, lam_applied):
         """:meth:`advance` in NumPy (the reference of ``_visco_elastic_advance_kernel``)."""
@@ -199,8 +204,10 @@ class Coulomb(ContactLaw):
     def advance(self, problem, state, u_next, lam_applied):
         if not _jit.ENABLED:
             return self.advance_numpy(problem, state, u_next, lam_applied)
-        delta, s_dir = _coulomb_advance_kernel(state.delta, u_next, lam_applied, problem.in_contact,
-                                               problem.h, self.mu, self.k_t)
+        delta, s_dir, ok = _coulomb_advance_kernel(state.delta, u_next, lam_applied,
+                                                   problem.in_contact, problem.h, self.mu, self.k_t)
+        if not ok:
+            _raise(_BAD_SHAPE)
         return CoulombState(delta, s_dir)
 
     def advance_numpy(self, problem, state, u_next, lam_applied):
@@ -228,7 +235,7 @@ class Coulomb(ContactLaw):
             problem.h, self.mu, self.k_n, self.d_n, self.k_t, self.d_t, self.max_iter,
             self.slip_tol, self.direction_tol)
         if n_solves < 0:
-            raise np.linalg.LinAlgError("Singular matrix")
+            _raise(n_solves)
         return LawOutput(lam_w=lam)
 
     def evaluate_numpy(self, problem: ContactProblem, state) -> LawOutput:
@@ -312,7 +319,7 @@ class Coulomb(ContactLaw):
             problem.h, self.mu, self.k_n, self.d_n, self.k_t, self.d_t, self.max_iter,
             self.slip_tol, self.direction_tol)
         if n_solves < 0:
-            raise np.linalg.LinAlgError("Singular matrix")
+            _raise(n_solves)
         return x, active, mode, n_solves, fell_back
 
     def _pgs(self, W, u0, z, h, active, x, delta, sweeps=200):
@@ -397,10 +404,13 @@ def _ideal_rolling_kernel(depth, h, baumgarte, margin):
 
 @_jit.njit
 def _visco_elastic_kernel(z, u_c, in_contact, delta, h, k_t, k_l, k_n, d_t, d_l, d_n):
-    """``ViscoElastic.evaluate_numpy``: lam_w (nw, 6) and G (nw, 6, 6)."""
+    """``ViscoElastic.evaluate_numpy``: lam_w (nw, 6), G (nw, 6, 6), and False if the
+    shapes do not fit (the kernels read without bounds checks)."""
     nw = z.shape[0]
     lam = np.zeros((nw, 6))
     G = np.zeros((nw, 6, 6))
+    if not (in_contact.shape[0] == nw and _rows(u_c, nw, 3) and _rows(delta, nw, 2)):
+        return lam, G, False
     for i in range(nw):
         if not in_contact[i]:
             continue
@@ -412,19 +422,44 @@ def _visco_elastic_kernel(z, u_c, in_contact, delta, h, k_t, k_l, k_n, d_t, d_l,
         lam[i, 1] = -k_l * delta[i, 1] - d_l * u_c[i, 1]
         G[i, 0, 0] = -(d_t + h * k_t)
         G[i, 1, 1] = -(d_l + h * k_l)
-    return lam, G
+    return lam, G, True
 
 
 @_jit.njit
 def _visco_elastic_advance_kernel(delta, u_next, in_contact, h):
-    """``ViscoElastic.advance_numpy``: δ + h u_T in contact, 0 off the ground (m)."""
+    """``ViscoElastic.advance_numpy``: δ + h u_T in contact, 0 off the ground (m); and False
+    if the shapes do not fit."""
     nw = delta.shape[0]
     out = np.zeros((nw, 2))
+    if not (in_contact.shape[0] == nw and _rows(delta, nw, 2) and _rows(u_next, nw, 2)):
+        return out, False
     for i in range(nw):
         if in_contact[i]:
             out[i, 0] = delta[i, 0] + h * u_next[i, 0]
             out[i, 1] = delta[i, 1] + h * u_next[i, 1]
-    return out
+    return out, True
+
+
+_SINGULAR, _BAD_SHAPE = -1, -2   # kernel status codes
+
+
+def _raise(status: int):
+    if status == _SINGULAR:
+        raise np.linalg.LinAlgError("Singular matrix")
+    raise ValueError("contact law: per-wheel arrays of inconsistent shapes")
+
+
+@_jit.njit
+def _rows(a, nw, cols):
+    """a (2-D) has nw rows and at least cols columns."""
+    return a.shape[0] == nw and a.shape[1] >= cols
+
+
+@_jit.njit
+def _coulomb_shapes_ok(W, u_free, z, in_contact, delta, s_dir):
+    nw = z.shape[0]
+    return (in_contact.shape[0] == nw and W.shape[0] == 6 * nw and W.shape[1] == 6 * nw
+            and _rows(u_free, nw, 3) and _rows(delta, nw, 2) and _rows(s_dir, nw, 2))
 
 
 @_jit.njit
@@ -655,8 +690,10 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
 def _coulomb_evaluate_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t,
                              max_iter, slip_tol, direction_tol):
     """``Coulomb.evaluate_numpy``'s lam_w (nw, 6) with at least one wheel in contact, and the
-    number of linear solves (−1: singular system)."""
+    number of linear solves (−1: singular system, −2: shapes that do not fit)."""
     nw = z.shape[0]
+    if not _coulomb_shapes_ok(W, u_free, z, in_contact, delta, s_dir):
+        return np.zeros((nw, 6)), -2
     x = np.empty((nw, 3))
     active = np.empty(nw, dtype=np.bool_)
     mode = np.empty(nw, dtype=np.int64)
@@ -679,6 +716,8 @@ def _coulomb_active_set_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_
     x = np.empty((nw, 3))
     active = np.empty(nw, dtype=np.bool_)
     mode = np.empty(nw, dtype=np.int64)
+    if not _coulomb_shapes_ok(W, u_free, z, in_contact, delta, s_dir):
+        return x, active, mode, -2, False
     n_solves, fell_back = _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir.copy(), h, mu,
                                            k_n, d_n, k_t, d_t, max_iter, slip_tol,
                                            direction_tol, x, active, mode)
@@ -687,10 +726,14 @@ def _coulomb_active_set_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_
 
 @_jit.njit
 def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
-    """``Coulomb.advance_numpy``: the new anchor deflection δ and slip direction ŝ (nw, 2)."""
+    """``Coulomb.advance_numpy``: the new anchor deflection δ and slip direction ŝ (nw, 2),
+    and False if the shapes do not fit."""
     nw = delta.shape[0]
     delta_new = np.zeros((nw, 2))
     s_dir = np.zeros((nw, 2))
+    if not (in_contact.shape[0] == nw and _rows(delta, nw, 2) and _rows(u_next, nw, 2)
+            and _rows(lam_applied, nw, 3)):
+        return delta_new, s_dir, False
     for i in range(nw):
         if not in_contact[i]:
             continue
@@ -707,4 +750,4 @@ def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
             if norm_u > 1e-14:
                 s_dir[i, 0] = ut / max(norm_u, 1e-300)
                 s_dir[i, 1] = ul / max(norm_u, 1e-300)
-    return delta_new, s_dir
+    return delta_new, s_dir, True

@@ -27,7 +27,7 @@ from contact_laws.kinematics import slip_angle, slip_ratio
 from .conftest import SCENARIOS
 
 TOL = {
-    "lam_rel": 1e-12,        # coulomb forces: |compiled − NumPy| / max |λ| (round-off of the solves)
+    "lam_rel": 1e-12,        # coulomb forces: |compiled − NumPy| / max |λ| (solve round-off)
     "state_rel": 1e-12,      # coulomb advance: δ, ŝ relative to their largest entry
     "elementwise_rel": 1e-15,  # visco_elastic, ideal_rolling: same scalar operations
     # residuals of the rows solved, relative to the sum of their terms' sizes (the NumPy answer's
@@ -39,7 +39,8 @@ TOL = {
     "cone_roundoff": 1e-13,  # × max |λ| (μ = 0: a slide row's F_T = 0 comes out at ~1e-14 F_n)
 }
 
-pytestmark = pytest.mark.skipif(not _jit.ENABLED, reason="Numba is not available or ROVER_SIM_JIT=0")
+pytestmark = pytest.mark.skipif(not _jit.ENABLED,
+                                reason="Numba is not available or ROVER_SIM_JIT=0")
 
 
 # --------------------------------------------------------------------------------- inputs
@@ -171,7 +172,7 @@ def kinematic_problem(v_t, v_l, v_n=0.0, z=0.003, in_contact=None, h=1e-3, mass=
 # ------------------------------------------------------------------------------ comparing
 def assert_same_coulomb(law, p, state):
     """Same discrete choices and the same forces to round-off; returns the compiled answer."""
-    x0, act0, mode0, ns0, fb0 = law.active_set_numpy(p, state)
+    _, act0, mode0, ns0, fb0 = law.active_set_numpy(p, state)
     x1, act1, mode1, ns1, fb1 = law.active_set_compiled(p, state)
     assert (ns1, fb1) == (ns0, fb0), "active set took a different number of solves"
     assert np.array_equal(act1, act0) and np.array_equal(mode1, mode0), "different modes"
@@ -194,7 +195,8 @@ def assert_conditions(law, p, state, act, mode, fell_back, lam):
     nw, h = p.nw, p.h
     u = p.dyn.u_free() + h * (p.dyn.delassus() @ lam.ravel()).reshape(nw, 6)
     # size of the terms summed into u: residuals are round-off relative to it
-    u_size = np.abs(p.dyn.u_free()) + h * (np.abs(p.dyn.delassus()) @ np.abs(lam.ravel())).reshape(nw, 6)
+    u_size = (np.abs(p.dyn.u_free())
+              + h * (np.abs(p.dyn.delassus()) @ np.abs(lam.ravel())).reshape(nw, 6))
     F_T, F_n = lam[:, :2], lam[:, 2]
     assert np.all(F_n >= 0.0)
     slack = 1e-12 + TOL["cone_roundoff"] * np.abs(lam).max()
@@ -227,7 +229,7 @@ def test_coulomb_recorded_runs(recorded, run):
         if not p.in_contact.any():
             assert np.all(law.evaluate(dataclasses.replace(p, dyn=NoDynamics()), state).lam_w == 0)
             continue
-        x, act, mode, ns, fb, lam = assert_same_coulomb(law, p, state)
+        _, act, mode, ns, fb, lam = assert_same_coulomb(law, p, state)
         assert_conditions(law, p, state, act, mode, fb, lam)
         assert_same_advance(law, p, state, u_next, lam_applied)
         stats["solves"].append(ns)
@@ -260,7 +262,7 @@ def test_coulomb_random(params, seed, nw, scale, h, warm):
         lam = law.evaluate(dataclasses.replace(p, dyn=NoDynamics()), state).lam_w
         assert np.array_equal(lam, np.zeros((nw, 6)))
         return
-    x, act, mode, ns, fb, lam = assert_same_coulomb(law, p, state)
+    _, act, mode, _, fb, lam = assert_same_coulomb(law, p, state)
     assert_conditions(law, p, state, act, mode, fb, lam)
     u_next = p.u_c + rng.normal(0, 0.01, p.u_c.shape)
     assert_same_advance(law, p, state, u_next, lam)
@@ -282,7 +284,7 @@ def test_coulomb_edge_cases(case, v_t, v_l, expect, off):
     nw = p.nw
     for s_dir in (np.zeros((nw, 2)), np.tile([1.0, 0.0], (nw, 1)) * p.in_contact[:, None]):
         state = S.CoulombState(np.zeros((nw, 2)), s_dir)
-        x, act, mode, ns, fb, lam = assert_same_coulomb(law, p, state)
+        _, act, mode, _, fb, lam = assert_same_coulomb(law, p, state)
         assert_conditions(law, p, state, act, mode, fb, lam)
         assert not fb
         if expect is not None:
@@ -430,7 +432,8 @@ def test_integer_parameters_reuse_the_compiled_kernels():
     rng = np.random.default_rng(11)
     p, state = random_problem(rng, 3, contact_p=1.0)
     cases = [("coulomb", {"mu": 1, "k_n": 100000, "d_t": 0}, state, S._coulomb_evaluate_kernel),
-             ("visco_elastic", {"k_n": 100000, "d_t": 0}, np.zeros((3, 2)), S._visco_elastic_kernel),
+             ("visco_elastic", {"k_n": 100000, "d_t": 0}, np.zeros((3, 2)),
+              S._visco_elastic_kernel),
              ("ideal_rolling", {"baumgarte": 1, "margin": 0}, None, S._ideal_rolling_kernel)]
     for name, params, st_, kernel in cases:
         make_law(name).evaluate(p, st_)          # the float version, compiled or from the cache
@@ -441,3 +444,29 @@ def test_integer_parameters_reuse_the_compiled_kernels():
         assert len(kernel.signatures) == n_sig
         ref = law.evaluate_numpy(p, st_).lam_w
         assert np.abs(lam - ref).max() <= TOL["lam_rel"] * max(np.abs(ref).max(), 1e-300)
+
+
+def test_inconsistent_shapes_raise():
+    """The kernels read without bounds checks: they check the shapes once and refuse."""
+    rng = np.random.default_rng(5)
+    p, state = random_problem(rng, 3, contact_p=1.0)
+    law = make_law("coulomb")
+    bad_states = [S.CoulombState(np.zeros((2, 2)), state.s_dir),
+                  S.CoulombState(state.delta, np.zeros((4, 2)))]
+    bad_dyn = [FrozenDynamics(p.dyn.delassus()[:12, :12], p.dyn.u_free()),
+               FrozenDynamics(p.dyn.delassus(), p.dyn.u_free()[:2])]
+    for bad_p, bad_s in [(p, s) for s in bad_states] + [(dataclasses.replace(p, dyn=d), state)
+                                                        for d in bad_dyn]:
+        with pytest.raises(ValueError, match="inconsistent shapes"):
+            law.evaluate(bad_p, bad_s)
+        with pytest.raises(ValueError, match="inconsistent shapes"):
+            law.active_set_compiled(bad_p, bad_s)
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        law.advance(p, state, p.u_c[:2], np.zeros((3, 6)))
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        law.advance(p, state, p.u_c, np.zeros((3, 2)))
+    visco = make_law("visco_elastic")
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        visco.evaluate(p, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        visco.advance(p, np.zeros((3, 2)), p.u_c[:1], None)
