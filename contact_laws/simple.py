@@ -40,12 +40,14 @@ dense linear solve for all wheels, warm-started from the last step's modes and s
 (law state); should it cycle, projected Gauss–Seidel finishes the step.
 The normal force in the solve is implicit: ``F_n = k_n (z − h v_n⁺) − d_n v_n⁺``.
 
-Compiled path (``contact_laws._jit``): ``Coulomb.evaluate``/``advance`` run the same active set,
-linear systems and Gauss–Seidel fallback as loops compiled by Numba (``_coulomb_*`` kernels at
-the end of this module); the NumPy methods ``evaluate_numpy``/``advance_numpy`` are the
-reference, and the fallback when ``_jit.ENABLED`` is false.  The dense solve is Gaussian
-elimination with partial pivoting (LAPACK ``gesv``'s algorithm, so the two paths differ by
-round-off only).
+Compiled path (``contact_laws._jit``): each law's ``evaluate``/``advance`` calls a loop kernel
+compiled by Numba (the ``_*_kernel`` functions at the end of this module); the NumPy methods
+``evaluate_numpy``/``advance_numpy`` are the reference, and what runs when ``_jit.ENABLED`` is
+false.  ``ideal_rolling`` and ``visco_elastic`` do the same scalar operations (identical
+results); ``coulomb`` runs the same active set, linear systems and Gauss–Seidel fallback, its
+dense solve Gaussian elimination with partial pivoting (LAPACK ``gesv``'s algorithm), so the
+forces differ by round-off only (≈ 1e-13 relative) and the modes chosen are the same
+(``tests/test_simple_jit.py``).
 """
 from __future__ import annotations
 
