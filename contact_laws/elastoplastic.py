@@ -768,6 +768,14 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
     """
     nw, N = delta0.shape
     M = kappa0.shape[1]
+    # the loops read without bounds checks: refuse inconsistent shapes once (NumPy would raise)
+    if (r.shape[0] != nw or b.shape[0] != nw or z.shape[0] != nw or slip.shape[0] != nw
+            or contact.shape[0] != nw or u_c.shape[0] != nw or u_c.shape[1] != 6
+            or phi.shape[0] != nw or z_st.shape[0] != nw or psi.shape[0] != nw
+            or fresh.shape[0] != nw or fresh.shape[1] != N or zeta0.shape[0] != nw
+            or zeta0.shape[1] != N or tau0.shape[0] != nw or tau0.shape[1] != M
+            or tau0.shape[2] != 2 or kappa0.shape[0] != nw or C.shape[0] != _C_SIZE):
+        raise ValueError("elastoplastic kernel: problem and state shapes disagree")
     delta = np.empty((nw, N))
     zeta = np.empty((nw, N))
     sigma = np.empty((nw, N))
@@ -980,6 +988,11 @@ def _advance_kernel(C, h, r, z, u, phi, psi, zeta, sigma, tau, kappa):
     and ``fresh`` (nw, N)."""
     nw, N = zeta.shape
     M = kappa.shape[1]
+    if (r.shape[0] != nw or z.shape[0] != nw or u.shape[0] != nw or u.shape[1] != 6
+            or phi.shape[0] != nw or psi.shape[0] != nw or sigma.shape[0] != nw
+            or sigma.shape[1] != N or tau.shape[0] != nw or tau.shape[1] != M
+            or kappa.shape[0] != nw or C.shape[0] != _C_SIZE):
+        raise ValueError("elastoplastic kernel: problem and state shapes disagree")
     phi_out = np.empty(nw)
     psi_out = np.empty(nw)
     z_out = np.empty(nw)

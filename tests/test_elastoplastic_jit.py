@@ -253,6 +253,20 @@ def test_compiled_path_leaves_inputs_and_state_untouched_and_is_deterministic():
     check_state(law, P, new, ref, TOL["stress_rel"], TOL["length_rel"], "cache")
 
 
+def test_inconsistent_shapes_are_refused():
+    """The kernels read without bounds checks; a state of another wheel count, or a u_next of the
+    wrong shape, is an error (as broadcasting makes it in the NumPy path), not a wild read."""
+    law = ElastoplasticLaw(soil=get_soil("dry_sand"))
+    P3, P2 = _rolling(nw=3), _rolling(nw=2)
+    S3 = law.advance(P3, law.initial_state(3), P3.u_c, law.evaluate(P3, law.initial_state(3)).lam_w)
+    with pytest.raises(ValueError):
+        law.evaluate(P2, S3)
+    with pytest.raises(ValueError):
+        law.advance(P3, S3, P3.u_c[:2], np.zeros((3, 6)))
+    with pytest.raises(ValueError):
+        law.advance(P3, S3, P3.u_c[:, :5], np.zeros((3, 6)))
+
+
 def test_dispatch_follows_the_flag(monkeypatch):
     """``_jit.ENABLED`` is read at call time: False selects the NumPy path bit for bit."""
     law = ElastoplasticLaw(soil=get_soil("dry_sand"))
