@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from contact_laws import _jit, make_law  # noqa: E402
+from contact_laws.base import delassus_rows  # noqa: E402
 from rover_sim.scenario import build, load_scenario  # noqa: E402
 
 from machine import machine_block  # noqa: E402  (benchmarks/machine.py)
@@ -49,8 +50,8 @@ class _Frozen:
     def __init__(self, W, u_free):
         self._W, self._u = W, u_free
 
-    def delassus(self):
-        return self._W
+    def delassus(self, rows=None):
+        return delassus_rows(self._W, rows)
 
     def u_free(self):
         return self._u
@@ -130,14 +131,14 @@ t0 = time.perf_counter()
 import numpy as np
 from contact_laws import make_law
 from contact_laws.simple import CoulombState
-from contact_laws.base import ContactProblem
+from contact_laws.base import ContactProblem, delassus_rows
 t_import = time.perf_counter() - t0
 
 class Dyn:
     def __init__(self, nw):
         self.W = np.eye(6 * nw) * 0.01
         self.u = np.zeros((nw, 6))
-    def delassus(self): return self.W
+    def delassus(self, rows=None): return delassus_rows(self.W, rows)
     def u_free(self): return self.u
 
 nw = 6

@@ -76,11 +76,34 @@ class DynamicsOperator(Protocol):
     (nw, 6) applied over the step, with the joint constraints of the rover enforced.
     """
 
-    def delassus(self) -> np.ndarray:  # (6 nw, 6 nw), symmetric positive semi-definite
+    def delassus(self, rows: tuple[int, ...] | None = None) -> np.ndarray:
+        """(6 nw, 6 nw), symmetric positive semi-definite.  ``rows``: the components of each
+        wheel's wrench a law uses (``(0, 1, 2)``: the forces); then (k nw, k nw) with
+        ``W_k[k i + a, k j + b] = W[6 i + rows[a], 6 j + rows[b]]`` — the integrator computes only
+        those rows, so a law that needs fewer than six pays less."""
         ...
 
     def u_free(self) -> np.ndarray:  # (nw, 6): contact velocity at the end of the step with lam_w = 0
         ...
+
+
+def wrench_rows(nw: int, rows: tuple[int, ...] | None) -> np.ndarray:
+    """Indices, among the 6 nw rows of A_w, of the components ``rows`` of every wheel's wrench."""
+    if rows is None:
+        return np.arange(6 * nw, dtype=np.int64)
+    comp = np.asarray(rows, dtype=np.int64)
+    if comp.ndim != 1 or comp.size == 0 or comp.min() < 0 or comp.max() > 5:
+        raise ValueError(f"delassus: rows must be components 0..5 of a wheel's wrench, got {rows}")
+    return (6 * np.arange(nw, dtype=np.int64)[:, None] + comp[None, :]).ravel()
+
+
+def delassus_rows(W: np.ndarray, rows: tuple[int, ...] | None) -> np.ndarray:
+    """``DynamicsOperator.delassus(rows)`` from the full (6 nw, 6 nw) operator ``W`` (for operators
+    that hold the full one: test doubles, the NumPy integrator path)."""
+    if rows is None:
+        return W
+    sel = wrench_rows(W.shape[0] // 6, rows)
+    return W[np.ix_(sel, sel)]
 
 
 @dataclass(frozen=True)

@@ -164,6 +164,9 @@ class ViscoElastic(ContactLaw):
         return np.where(problem.in_contact[:, None], delta, 0.0)
 
 
+FORCE_ROWS = (0, 1, 2)  # the wrench components coulomb acts on: its Delassus rows (DynamicsOperator)
+
+
 class CoulombState(NamedTuple):
     delta: np.ndarray   # (nw, 2) m, stick-anchor deflection
     s_dir: np.ndarray   # (nw, 2) unit slip direction of the wheels that slid last step, else 0
@@ -233,7 +236,7 @@ class Coulomb(ContactLaw):
             return LawOutput(lam_w=np.zeros((problem.nw, 6)))
         dyn = problem.dyn
         lam, n_solves = _coulomb_evaluate_kernel(
-            dyn.delassus(), dyn.u_free(), problem.z, in_contact, state.delta, state.s_dir,
+            dyn.delassus(FORCE_ROWS), dyn.u_free(), problem.z, in_contact, state.delta, state.s_dir,
             problem.h, self.mu, self.k_n, self.d_n, self.k_t, self.d_t, self.max_iter,
             self.slip_tol, self.direction_tol)
         if n_solves < 0:
@@ -258,7 +261,7 @@ class Coulomb(ContactLaw):
         last iteration's).  Needs at least one wheel in contact."""
         nw, h = problem.nw, problem.h
         active = problem.in_contact.copy()
-        W = problem.dyn.delassus().reshape(nw, 6, nw, 6)[:, :3, :, :3]
+        W = problem.dyn.delassus(FORCE_ROWS).reshape(nw, 3, nw, 3)
         u0 = problem.dyn.u_free()[:, :3]
         z = problem.z
         s_dir = state.s_dir.copy()            # unit slip direction of sliding wheels
@@ -317,7 +320,7 @@ class Coulomb(ContactLaw):
         """:meth:`active_set_numpy` through the compiled kernel (same tuple; for the tests)."""
         dyn = problem.dyn
         x, active, mode, n_solves, fell_back = _coulomb_active_set_kernel(
-            dyn.delassus(), dyn.u_free(), problem.z, problem.in_contact, state.delta, state.s_dir,
+            dyn.delassus(FORCE_ROWS), dyn.u_free(), problem.z, problem.in_contact, state.delta, state.s_dir,
             problem.h, self.mu, self.k_n, self.d_n, self.k_t, self.d_t, self.max_iter,
             self.slip_tol, self.direction_tol)
         if n_solves < 0:
@@ -460,7 +463,7 @@ def _rows(a, nw, cols):
 @_jit.njit
 def _coulomb_shapes_ok(W, u_free, z, in_contact, delta, s_dir):
     nw = z.shape[0]
-    return (in_contact.shape[0] == nw and W.shape[0] == 6 * nw and W.shape[1] == 6 * nw
+    return (in_contact.shape[0] == nw and W.shape[0] == 3 * nw and W.shape[1] == 3 * nw
             and _rows(u_free, nw, 3) and _rows(delta, nw, 2) and _rows(s_dir, nw, 2))
 
 
@@ -610,7 +613,7 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
         for a in range(3):
             for j in range(nw):
                 for b in range(3):
-                    Wf[3 * i + a, 3 * j + b] = h * W[6 * i + a, 6 * j + b]
+                    Wf[3 * i + a, 3 * j + b] = h * W[3 * i + a, 3 * j + b]
     K = np.empty((n, n))
     rhs = np.empty(n)
     u_T = np.empty((nw, 2))
@@ -642,7 +645,7 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                 acc = 0.0
                 for j in range(nw):
                     for b in range(3):
-                        acc += W[6 * i + a, 6 * j + b] * x[j, b]
+                        acc += W[3 * i + a, 3 * j + b] * x[j, b]
                 u_T[i, a] = u_free[i, a] + h * acc
         changed = False
         for i in range(nw):

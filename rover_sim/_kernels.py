@@ -436,16 +436,17 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
 
 
 @njit
-def dyn_build(M, nle, f, D, h, A_w, A_J, b_J, v, W, u_free):
+def dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free):
     """The step's Delassus operator and free contact velocity (integrator ``_Dynamics``).
 
     With Π M̃ Πᵀ = L Lᵀ (M̃ = M + h D is symmetric positive definite; Π reverses the joint
     order) and Y = L⁻¹ Π [A_wᵀ, A_Jᵀ, r]:
     ``A_w M̃⁻¹ A_wᵀ = Y_wᵀ Y_w``, and holding the joint rows subtracts ``Cᵀ S⁻¹ C`` with
     ``C = Y_Jᵀ Y_w``, ``S = Y_Jᵀ Y_J + ε I``.  ``u_free = A_w (v + Δv_free)``.
-    Returns False if M̃ or S is singular."""
+    W is computed for the rows ``sel`` of A_w only (coulomb uses the 3 force rows of 6: a
+    quarter of the Gram products).  Returns False if M̃ or S is singular."""
     n = M.shape[0]
-    nw6 = A_w.shape[0]
+    nw6 = sel.shape[0]
     nJ = A_J.shape[0]
     Mt = np.empty((n, n))
     r = np.empty(n)
@@ -457,7 +458,8 @@ def dyn_build(M, nle, f, D, h, A_w, A_J, b_J, v, W, u_free):
         return False
     m = nw6 + nJ + 1
     Y = np.empty((n, m))                   # columns: A_wᵀ, A_Jᵀ, r, rows reversed
-    Y[:, :nw6] = A_w.T[::-1]
+    for k in range(nw6):
+        Y[:, k] = A_w[sel[k], ::-1]
     Y[:, nw6:nw6 + nJ] = A_J.T[::-1]
     Y[:, m - 1] = r[::-1]
     chol_forward(Mr, Y)
@@ -504,7 +506,7 @@ def dyn_build(M, nle, f, D, h, A_w, A_J, b_J, v, W, u_free):
             W[a, b] = s
             W[b, a] = s
     v1 = v + dv_free[::-1, 0]
-    for a in range(nw6):
+    for a in range(A_w.shape[0]):
         u_free[a // 6, a % 6] = dot(A_w[a], v1)
     return True
 

@@ -38,7 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from contact_laws import _jit
-from contact_laws.base import ContactLaw, ContactProblem, LawOutput
+from contact_laws.base import ContactLaw, ContactProblem, LawOutput, delassus_rows, wrench_rows
 
 from . import _kernels as K
 from .contact import ContactState, WheelContact
@@ -225,10 +225,10 @@ class _Dynamics:
         self._u_free = (A_w @ (v + dv)).reshape(-1, 6)
         self.dv_free, self.P, self.mu_free, self.mu_P = dv, P_Aw, mu, mu_P
 
-    def delassus(self):
+    def delassus(self, rows=None):
         if self._W is None:
             self._build()
-        return self._W
+        return delassus_rows(self._W, rows)
 
     def u_free(self):
         if self._u_free is None:
@@ -237,38 +237,42 @@ class _Dynamics:
 
 
 class _CompiledDynamics:
-    """:class:`_Dynamics`' operator through :func:`rover_sim._kernels.dyn_build` (lazy, once)."""
+    """:class:`_Dynamics`' operator through :func:`rover_sim._kernels.dyn_build` (lazy; once per
+    set of rows asked for)."""
 
     def __init__(self, M, c, f, D, h, A_w, A_J, b_J, v):
         self._args = (M, c, f, D, h, A_w, A_J, b_J, v)
         self.built = False
-        self._W = self._u_free = None
+        self._W = {}
+        self._u_free = None
 
-    def _build(self):
+    def _build(self, rows):
         M, c, f, D, h, A_w, A_J, b_J, v = self._args
-        nw6 = A_w.shape[0]
-        self._W, self._u_free = np.empty((nw6, nw6)), np.empty((nw6 // 6, 6))
-        if not K.dyn_build(M, c, f, D, h, A_w, A_J, b_J, v, self._W, self._u_free):
+        sel = wrench_rows(A_w.shape[0] // 6, rows)
+        W, u_free = np.empty((sel.size, sel.size)), np.empty((A_w.shape[0] // 6, 6))
+        if not K.dyn_build(M, c, f, D, h, A_w, sel, A_J, b_J, v, W, u_free):
             raise np.linalg.LinAlgError("Singular matrix")
-        self.built = True
+        self._W[rows], self._u_free, self.built = W, u_free, True
+        return W
 
-    def delassus(self):
-        if not self.built:
-            self._build()
-        return self._W
+    def delassus(self, rows=None):
+        rows = None if rows is None else tuple(rows)
+        W = self._W.get(rows)
+        return W if W is not None else self._build(rows)
 
     def u_free(self):
         if not self.built:
-            self._build()
+            self._build(None)
         return self._u_free
 
     def seconds(self) -> float:
-        """Time of one build (the timing hook moves it from the law's phase to the solve's)."""
-        saved = self.__dict__.copy()
+        """Time of the builds done (the timing hook moves it from the law's phase to the solve's)."""
+        saved = (dict(self._W), self._u_free)
         t0 = time.perf_counter()
-        self._build()
+        for rows in saved[0]:
+            self._build(rows)
         dt = time.perf_counter() - t0
-        self.__dict__.update(saved)
+        self._W, self._u_free = saved
         return dt
 
 

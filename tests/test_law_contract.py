@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from contact_laws import available_laws, get_law, make_law
-from contact_laws.base import ContactProblem, ParameterError
+from contact_laws.base import ContactProblem, ParameterError, delassus_rows
 from contact_laws.kinematics import slip_angle, slip_ratio
 
 TOL = {
@@ -52,8 +52,8 @@ class FakeDynamics:
         self._W = J @ M_inv @ J.T
         self._u = u_c.copy()
 
-    def delassus(self):
-        return self._W
+    def delassus(self, rows=None):
+        return delassus_rows(self._W, rows)
 
     def u_free(self):
         return self._u

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 
 from contact_laws import _jit, make_law
 from contact_laws import simple as S
-from contact_laws.base import ContactProblem
+from contact_laws.base import ContactProblem, delassus_rows
 from contact_laws.kinematics import slip_angle, slip_ratio
 
 from .conftest import SCENARIOS
@@ -50,8 +50,8 @@ class FrozenDynamics:
     def __init__(self, W, u_free):
         self._W, self._u = W, u_free
 
-    def delassus(self):
-        return self._W
+    def delassus(self, rows=None):
+        return delassus_rows(self._W, rows)
 
     def u_free(self):
         return self._u
@@ -60,7 +60,7 @@ class FrozenDynamics:
 class NoDynamics:
     """Fails the test if a law asks for the step's dynamics."""
 
-    def delassus(self):
+    def delassus(self, rows=None):
         raise AssertionError("Delassus operator requested")
 
     u_free = delassus

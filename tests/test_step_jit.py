@@ -142,6 +142,12 @@ def test_compiled_delassus_matches_numpy(scenario):
     assert np.max(np.abs(W - W_ref)) <= TOL["factor_rel"] * 1e3 * np.max(np.abs(W_ref))
     assert np.array_equal(W, W.T)
     assert np.max(np.abs(fast.u_free() - ref.u_free())) <= TOL["dv_abs"]
+    # the force rows alone (what coulomb asks for), against the full operator's sub-block
+    W3 = fast.delassus((0, 1, 2))
+    assert W3.shape == (3 * sim.nw, 3 * sim.nw)
+    assert np.max(np.abs(W3 - ref.delassus((0, 1, 2)))) <= TOL["factor_rel"] * 1e3 * np.max(np.abs(W_ref))
+    with pytest.raises(ValueError, match="rows"):
+        fast.delassus((0, 6))
 
 
 def test_problem_is_a_complete_contact_problem():
