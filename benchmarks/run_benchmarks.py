@@ -265,6 +265,9 @@ def mujoco_model(h: float, gravity: float, gain: float, limit: float, mu: float)
 
 
 def bench_mujoco(n_steps: int, repeats: int) -> dict | None:
+    """MuJoCo's mj_step, and rover_sim's coulomb and ideal_rolling rocker–bogie steps timed in
+    alternation, round after round: the machine is shared, its speed drifts by tens of per cent
+    over minutes, and a ratio of two times measured in the same round cancels that drift."""
     try:
         import mujoco
     except ImportError:
@@ -279,16 +282,39 @@ def bench_mujoco(n_steps: int, repeats: int) -> dict | None:
         data.ctrl[:] = float(np.interp(k * h, cmd.times, cmd.values))
         mujoco.mj_step(model, data)
     data.ctrl[:] = target
-    ts, cs = [], []
-    for _ in range(repeats):
+    ours = {}
+    for law in ("coulomb", "ideal_rolling"):
+        _, sim, q0, v0 = build_for("rocker_bogie", law)
+        snap = settle(sim, q0, v0, SETTLE_S["rocker_bogie"])
+        run_from(sim, *snap, min(50, n_steps), scn.record_every)     # warm caches
+        ours[law] = (sim, snap)
+
+    def timed(fn):
         t0, c0 = time.perf_counter(), time.thread_time()
+        fn()
+        return (time.perf_counter() - t0) / n_steps, (time.thread_time() - c0) / n_steps
+
+    def mj():
         for _ in range(n_steps):
             mujoco.mj_step(model, data)
-        cs.append((time.thread_time() - c0) / n_steps)
-        ts.append((time.perf_counter() - t0) / n_steps)
-    return {"us": statistics.median(ts) * 1e6, "cpu_us": statistics.median(cs) * 1e6, "h": h, "mass": float(model.body_mass.sum()),
-            "nv": model.nv, "ncon": int(data.ncon), "speed": float(data.qvel[0]), "xml": str(xml),
-            "gravity": -model.opt.gravity[2]}
+
+    rounds = {"mujoco": [], "coulomb": [], "ideal_rolling": []}
+    for _ in range(repeats):
+        rounds["mujoco"].append(timed(mj))
+        for law, (sim, snap) in ours.items():
+            rounds[law].append(timed(lambda: run_from(sim, *snap, n_steps, scn.record_every)))
+    mj_wall = [w for w, _ in rounds["mujoco"]]
+    mj_cpu = [c for _, c in rounds["mujoco"]]
+    out = {"us": statistics.median(mj_wall) * 1e6, "cpu_us": statistics.median(mj_cpu) * 1e6,
+           "h": h, "mass": float(model.body_mass.sum()), "nv": model.nv, "ncon": int(data.ncon),
+           "speed": float(data.qvel[0]), "xml": str(xml), "gravity": -model.opt.gravity[2],
+           "rounds": repeats, "ours": {}}
+    for law in ours:
+        cpu = [c for _, c in rounds[law]]
+        out["ours"][law] = {"cpu_us": statistics.median(cpu) * 1e6,
+                            "ratio": statistics.median(c / m for c, m in zip(cpu, mj_cpu)),
+                            "ratio_hi": max(c / m for c, m in zip(cpu, mj_cpu))}
+    return out
 
 
 def print_mujoco(mj: dict | None, rows: list[dict]) -> None:
@@ -301,11 +327,11 @@ def print_mujoco(mj: dict | None, rows: list[dict]) -> None:
     print(f"   MuJoCo: h = {mj['h'] * 1e3:g} ms, g = {mj['gravity']:g} m/s², mass {mj['mass']:.1f} kg, "
           f"nv {mj['nv']}, {mj['ncon']} contacts, driving at {mj['speed']:.3f} m/s: "
           f"{mj['us']:.1f} µs per mj_step (CPU {mj['cpu_us']:.1f} µs)  (MJCF: {mj['xml']})")
-    for r in rows:
-        if r["rover"] == "rocker_bogie" and r["law"] in ("coulomb", "ideal_rolling"):
-            print(f"   rover_sim rocker_bogie {r['law']:14s} h = {r['h'] * 1e3:g} ms: {r['us']:7.1f} µs/step "
-                  f"= {r['us'] / mj['us']:5.1f} × MuJoCo (wall);  CPU {r['cpu_us']:7.1f} µs "
-                  f"= {r['cpu_us'] / mj['cpu_us']:5.1f} × MuJoCo (CPU)")
+    print(f"   timed in alternation with rover_sim's run loop, {mj['rounds']} rounds; ratio = median "
+          f"over rounds of (rover_sim CPU / MuJoCo CPU) in the same round, and the worst round")
+    for law, r in mj["ours"].items():
+        print(f"   rover_sim rocker_bogie {law:14s} h = {mj['h'] * 1e3:g} ms: CPU {r['cpu_us']:7.1f} µs/step "
+              f"= {r['ratio']:5.2f} × MuJoCo (worst round {r['ratio_hi']:.2f} ×)")
     print("   target: coulomb ≤ 5 × MuJoCo")
 
 
@@ -340,7 +366,7 @@ def main(argv=None) -> int:
     if not a.no_sweep:
         print_sweep(bench_sweep(a.jobs))
     if not a.no_mujoco:
-        print_mujoco(bench_mujoco(a.steps, a.repeats), rows)
+        print_mujoco(bench_mujoco(a.steps, max(a.repeats, 7)), rows)
     print(f"\nprocess peak RSS {_maxrss_mb():.0f} MB; {load()}")
     return 0
 

@@ -149,10 +149,16 @@ def factor(A, symmetric, piv):
 
 @njit
 def fsolve(A, kind, piv, B):
-    """In place B ← A⁻¹ B with A factored by :func:`factor`."""
+    """In place B ← A⁻¹ B with A factored by :func:`factor` (kind 1 or 2), or kind 3: A is the
+    Cholesky factor of the reversed matrix (Π M̃ Πᵀ = L Lᵀ, Π reverses the order: :func:`dyn_build`)."""
     if kind == 1:
         chol_forward(A, B)
         chol_backward(A, B)
+    elif kind == 3:
+        Br = B[::-1].copy()
+        chol_forward(A, Br)
+        chol_backward(A, Br)
+        B[:, :] = Br[::-1]
     else:
         lu_solve(A, piv, B)
 
@@ -303,13 +309,26 @@ def joint_solve(Mt, kind, piv, r, A_J, b_J, v, dv, mu):
 
 
 @njit
-def finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, u_next, lam_out, tau):
-    """u_{k+1} = A_w (v + Δv);  λ_applied = λ_w + G (u_{k+1} − u_c);  τ = f − D Δv."""
+def finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, h, v_next, hv, u_next, lam_out, tau):
+    """v_{k+1} = v + Δv (and h v_{k+1} for ``pin.integrate``);  u_{k+1} = A_w v_{k+1};
+    λ_applied = λ_w + G (u_{k+1} − u_c);  τ = f − D Δv.
+
+    Returns ``(max |v_{k+1}|, τ·v_{k+1})``: the divergence check and the actuator power of the
+    run loop (the max is NaN when v_{k+1} is not finite)."""
     m, n = A_w.shape
     nw = m // 6
-    v1 = v + dv
+    vmax = 0.0
+    power = 0.0
+    for j in range(n):
+        vj = v[j] + dv[j]
+        v_next[j] = vj
+        hv[j] = h * vj
+        tau[j] = f[j] - D[j] * dv[j]
+        power += tau[j] * vj
+        if not abs(vj) <= vmax:          # also true for NaN: it propagates
+            vmax = abs(vj) if vmax == vmax else vmax
     for k in range(m):
-        u_next[k // 6, k % 6] = dot(A_w[k], v1)
+        u_next[k // 6, k % 6] = dot(A_w[k], v_next)
     for i in range(nw):
         for a in range(6):
             s = lam_w[i, a]
@@ -317,43 +336,54 @@ def finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, u_next, lam_out, tau):
                 for b in range(6):
                     s += G[i, a, b] * (u_next[i, b] - u_c[i, b])
             lam_out[i, a] = s
-    for j in range(n):
-        tau[j] = f[j] - D[j] * dv[j]
+    return vmax, power
 
 
 @njit
-def kkt_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
-              dv, mu, u_next, lam_out, tau):
-    """The whole step without law rows (integrator ``_kkt``, ``rows is None``).  Status code."""
+def kkt_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v, Lr,
+              v_next, hv, mu, u_next, lam_out, tau):
+    """The whole step without law rows (integrator ``_kkt``, ``rows is None``).
+    Returns ``(status, max |v_{k+1}|, τ·v_{k+1})`` (:func:`finish`).
+
+    ``Lr`` (n, n): the factor :func:`dyn_build` kept, reused when the law gave no G (then M̃ is
+    the matrix it factored); a (0, 0) array otherwise."""
     n = M.shape[0]
-    Mt = np.empty((n, n))
-    r = np.empty(n)
-    assemble(M, nle, f, D, h, Mt, r)
-    sym = True
-    if use_G:
-        sym = add_G(Mt, A_w, G, sup, h)
-    add_AwT_lam(r, A_w, lam_w, h)
+    dv = np.empty(n)
     piv = np.empty(n, np.int64)
-    kind = factor(Mt, sym, piv)
-    if kind == 0:
-        return 1
+    r = np.empty(n)
+    if Lr.shape[0] == n and not use_G:
+        Mt = Lr
+        kind = 3
+        for i in range(n):
+            r[i] = h * (f[i] - nle[i])
+    else:
+        Mt = np.empty((n, n))
+        assemble(M, nle, f, D, h, Mt, r)
+        sym = True
+        if use_G:
+            sym = add_G(Mt, A_w, G, sup, h)
+        kind = factor(Mt, sym, piv)
+        if kind == 0:
+            return 1, 0.0, 0.0
+    add_AwT_lam(r, A_w, lam_w, h)
     if not joint_solve(Mt, kind, piv, r, A_J, b_J, v, dv, mu):
-        return 1
-    finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, u_next, lam_out, tau)
-    return 0
+        return 1, 0.0, 0.0
+    vmax, power = finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, h, v_next, hv, u_next, lam_out, tau)
+    return 0, vmax, power
 
 
 @njit
 def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
-             mask, target, unilateral, dv, mu, mu_w, u_next, lam_out, tau):
+             mask, target, unilateral, v_next, hv, mu, mu_w, u_next, lam_out, tau):
     """The step with a constraint law's rows (integrator ``_solve_rows``): the Schur complement
     of every candidate row (joint rows, then the masked rows of A_w in row order) is built once;
     a wheel whose unilateral row would pull is released with all its rows and the active rows
     solved again.  ``mu`` gets the joint-row impulses, ``mu_w`` (nw, 6) the law-row impulses;
-    ``lam_out`` includes ``mu_w / h``.  Status code."""
+    ``lam_out`` includes ``mu_w / h``.  Returns ``(status, max |v_{k+1}|, τ·v_{k+1})``."""
     n = M.shape[0]
     nw = mask.shape[0]
     nJ = A_J.shape[0]
+    dv = np.empty(n)
     Mt = np.empty((n, n))
     r = np.empty(n)
     assemble(M, nle, f, D, h, Mt, r)
@@ -364,7 +394,7 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
     piv = np.empty(n, np.int64)
     kind = factor(Mt, sym, piv)
     if kind == 0:
-        return 1
+        return 1, 0.0, 0.0
     cand = np.empty(6 * nw, np.int64)
     nc_w = 0
     for i in range(nw):
@@ -405,7 +435,7 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
                 for b in range(n_s):
                     S[a, b] = S_c[idx[a], idx[b]]
             if not small_solve(S, g):
-                return 1
+                return 1, 0.0, 0.0
             for i in range(n):
                 s = dv[i]
                 for a in range(n_s):
@@ -428,15 +458,15 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
                         break
         if not pulls:
             break
-    finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, u_next, lam_out, tau)
+    vmax, power = finish(A_w, v, dv, u_c, lam_w, G, use_G, f, D, h, v_next, hv, u_next, lam_out, tau)
     for i in range(nw):
         for a in range(6):
             lam_out[i, a] += mu_w[i, a] / h
-    return 0
+    return 0, vmax, power
 
 
 @njit
-def dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free):
+def dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
     """The step's Delassus operator and free contact velocity (integrator ``_Dynamics``).
 
     With Π M̃ Πᵀ = L Lᵀ (M̃ = M + h D is symmetric positive definite; Π reverses the joint
@@ -444,7 +474,8 @@ def dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free):
     ``A_w M̃⁻¹ A_wᵀ = Y_wᵀ Y_w``, and holding the joint rows subtracts ``Cᵀ S⁻¹ C`` with
     ``C = Y_Jᵀ Y_w``, ``S = Y_Jᵀ Y_J + ε I``.  ``u_free = A_w (v + Δv_free)``.
     W is computed for the rows ``sel`` of A_w only (coulomb uses the 3 force rows of 6: a
-    quarter of the Gram products).  Returns False if M̃ or S is singular."""
+    quarter of the Gram products).  ``Lr`` (n, n) receives the factor L.  Returns False if M̃ or
+    S is singular."""
     n = M.shape[0]
     nw6 = sel.shape[0]
     nJ = A_J.shape[0]
@@ -453,7 +484,8 @@ def dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free):
     assemble(M, nle, f, D, h, Mt, r)
     # factor in reversed joint order (leaves before their parents: a kinematic tree's M̃ then
     # factors with no fill-in, and L⁻¹ keeps each wheel's column on its own chain)
-    Mr = Mt[::-1, ::-1].copy()
+    Mr = Lr                                # kept: the final solve of the step reuses it
+    Mr[:, :] = Mt[::-1, ::-1]
     if not chol(Mr):
         return False
     m = nw6 + nJ + 1

@@ -119,6 +119,8 @@ class StepResult:
     tau: np.ndarray              # (nv,) actuator efforts applied (servo and torque commands)
     row_names: list[str]         # names of the joint rows
     lam_rows: np.ndarray         # multipliers λ̂ of the joint rows (forces / torques)
+    v_abs_max: float | None = None  # max |v|, NaN if v is not finite (the compiled step sets it)
+    power: float | None = None      # τ·v, W (the compiled step sets it)
 
 
 class _Factor:
@@ -236,6 +238,9 @@ class _Dynamics:
         return self._u_free
 
 
+_NO_FACTOR = np.empty((0, 0))
+
+
 class _CompiledDynamics:
     """:class:`_Dynamics`' operator through :func:`rover_sim._kernels.dyn_build` (lazy; once per
     set of rows asked for)."""
@@ -245,14 +250,16 @@ class _CompiledDynamics:
         self.built = False
         self._W = {}
         self._u_free = None
+        self.Lr = _NO_FACTOR     # the Cholesky factor of M̃ (reversed order), once built
 
     def _build(self, rows):
         M, c, f, D, h, A_w, A_J, b_J, v = self._args
         sel = wrench_rows(A_w.shape[0] // 6, rows)
         W, u_free = np.empty((sel.size, sel.size)), np.empty((A_w.shape[0] // 6, 6))
-        if not K.dyn_build(M, c, f, D, h, A_w, sel, A_J, b_J, v, W, u_free):
+        Lr = np.empty((M.shape[0], M.shape[0]))
+        if not K.dyn_build(M, c, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
             raise np.linalg.LinAlgError("Singular matrix")
-        self._W[rows], self._u_free, self.built = W, u_free, True
+        self._W[rows], self._u_free, self.Lr, self.built = W, u_free, Lr, True
         return W
 
     def delassus(self, rows=None):
@@ -267,12 +274,12 @@ class _CompiledDynamics:
 
     def seconds(self) -> float:
         """Time of the builds done (the timing hook moves it from the law's phase to the solve's)."""
-        saved = (dict(self._W), self._u_free)
+        saved = (dict(self._W), self._u_free, self.Lr)
         t0 = time.perf_counter()
         for rows in saved[0]:
             self._build(rows)
         dt = time.perf_counter() - t0
-        self._W, self._u_free = saved
+        self._W, self._u_free, self.Lr = saved
         return dt
 
 
@@ -505,7 +512,12 @@ class Simulator:
         clock = _NO_CLOCK if self.timing is None else _Laps(self.timing)
         h, nw, nv = self.h, self.nw, self.model.nv
         pd = self.data.pin_data
-        pin.computeAllTerms(self.model.pin_model, pd, q, v)   # M (upper triangle), nle, FK, J
+        pm = self.model.pin_model
+        # the three passes the step needs (1.6 µs less than computeAllTerms, which also
+        # computes centre of mass, energies and their Jacobians)
+        pin.computeJointJacobians(pm, pd, q)                   # FK and data.J (world)
+        pin.crba(pm, pd, q)                                    # M, upper triangle
+        pin.nonLinearEffects(pm, pd, q, v)                     # c(q, v)
         M, c = pd.M, pd.nle                                    # views: read before the next call
         clock.lap("dynamics")
         cs = self.contact.compute(self.data, v, q)
@@ -518,26 +530,29 @@ class Simulator:
         clock.lap("law")
         if clock.on and dyn is not None and dyn.built:
             clock.move("law", "solve", dyn.seconds())
-        dv, mu, u_next, lam_applied, tau = (np.empty(nv), np.empty(A_J.shape[0]), np.empty((nw, 6)),
-                                            np.empty((nw, 6)), np.empty(nv))
+        v_next, hv, tau, mu = np.empty(nv), np.empty(nv), np.empty(nv), np.empty(A_J.shape[0])
+        u_next, lam_applied = np.empty((nw, 6)), np.empty((nw, 6))
         G, rows = out.G, out.rows
         use_G = G is not None
         G = G if use_G else self._G0
         if rows is None:
-            status = K.kkt_plain(M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup,
-                                 A_J, b_J, v, dv, mu, u_next, lam_applied, tau)
+            Lr = dyn.Lr if dyn is not None else _NO_FACTOR
+            status, vmax, power = K.kkt_plain(
+                M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup, A_J, b_J, v, Lr,
+                v_next, hv, mu, u_next, lam_applied, tau)
         else:
-            status = K.kkt_rows(M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup,
-                                A_J, b_J, v, rows.mask, rows.target, rows.unilateral,
-                                dv, mu, np.empty((nw, 6)), u_next, lam_applied, tau)
+            status, vmax, power = K.kkt_rows(
+                M, c, f, D, h, cs.A_w, cs.u_c, out.lam_w, G, use_G, self._sup, A_J, b_J, v,
+                rows.mask, rows.target, rows.unilateral, v_next, hv, mu, np.empty((nw, 6)),
+                u_next, lam_applied, tau)
         if status:
             raise np.linalg.LinAlgError("Singular matrix")
-        v_next = v + dv
-        q_next = pin.integrate(self.model.pin_model, q, h * v_next)
+        q_next = pin.integrate(self.model.pin_model, q, hv)
         clock.lap("solve")
         state_next = self.law.advance(problem, state, u_next, lam_applied)
         clock.lap("law")
-        res = StepResult(q_next, v_next, state_next, cs, lam_applied, tau, self._row_names, mu / h)
+        res = StepResult(q_next, v_next, state_next, cs, lam_applied, tau, self._row_names, mu / h,
+                         vmax, power)
         clock.lap("solve", last=True)
         return res
 
@@ -647,9 +662,15 @@ class Simulator:
         mu = np.linalg.solve(S, b_hat - A_hat @ (v + Xr))
         return Xr + XA @ mu, mu
 
-    def check(self, k: int, t: float, q: np.ndarray, v: np.ndarray) -> None:
-        vm = np.abs(v).max()
-        if vm <= self.v_max and math.isfinite(q.sum()):  # the common case: nothing to report
+    def check(self, k: int, t: float, q: np.ndarray, v: np.ndarray,
+              v_abs_max: float | None = None) -> None:
+        """Raise :class:`SimulationDiverged` if (q, v) is not finite or a velocity exceeds
+        ``v_max``.  ``v_abs_max``: max |v| when the step already computed it (NaN for a v that is
+        not finite); q is then finite too — ``pin.integrate`` of a finite q by a finite h v."""
+        if v_abs_max is not None:
+            if v_abs_max <= self.v_max:  # the common case: nothing to report
+                return
+        elif np.abs(v).max() <= self.v_max and math.isfinite(q.sum()):
             return
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             raise SimulationDiverged(k, t, "state is not finite")

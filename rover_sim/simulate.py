@@ -85,7 +85,7 @@ def simulate(sim: Simulator, q0: np.ndarray, v0: np.ndarray, duration: float,
     i_rec = 0
     for k in range(n_steps + 1):
         res = sim.step(q, v, t, state)
-        sim.check(k, t, res.q, res.v)
+        sim.check(k, t, res.q, res.v, res.v_abs_max)
         if k % record_every == 0:
             cs, lam = res.contact, res.lam_applied
             ch["time"][i_rec] = t
@@ -105,7 +105,8 @@ def simulate(sim: Simulator, q0: np.ndarray, v0: np.ndarray, duration: float,
             i_rec += 1
             if i_rec == n_rec:
                 break
-        energy += h * max(float(res.tau @ res.v), 0.0)
+        power = res.power if res.power is not None else float(res.tau @ res.v)
+        energy += h * max(power, 0.0)
         q, v, state, t = res.q, res.v, res.state, t0 + (k + 1) * h  # no accumulated round-off
         if progress is not None:
             progress(k)

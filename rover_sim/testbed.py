@@ -130,7 +130,7 @@ def run_to_steady(scn: Scenario, slip: float | None = None,
     state, t, steady = sim.initial_state(), 0.0, False
     for k in range(n_max):
         res = sim.step(q, v, t, state)
-        sim.check(k, t, res.q, res.v)
+        sim.check(k, t, res.q, res.v, res.v_abs_max)
         x = np.array([res.contact.z[iw], -res.lam_rows[i_car], res.lam_rows[i_whl],
                       res.lam_applied[iw, 2]])
         if np.max(np.abs(x[1:])) > limit:

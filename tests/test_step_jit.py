@@ -167,3 +167,19 @@ def test_problem_is_a_complete_contact_problem():
     assert p.t == 0.25 and p.h == sim.h and p.nw == sim.nw
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.h = 1.0
+
+
+def test_compiled_step_reports_speed_and_power():
+    """max |v| and τ·v from the kernel equal NumPy's; a non-finite v is reported as NaN."""
+    sim, q, v = build(load_scenario(SCENARIOS / "rocker_bogie_flat_sand.toml", law="bekker"))
+    res = sim.step(q, v, 0.0, sim.initial_state())
+    assert res.v_abs_max == np.abs(res.v).max()
+    assert res.power == pytest.approx(float(res.tau @ res.v), rel=1e-12, abs=1e-12)
+    v_bad = v.copy()
+    v_bad[7] = np.nan
+    bad = sim.step(q, v_bad, 0.0, sim.initial_state())
+    assert np.isnan(bad.v_abs_max)
+    from rover_sim.integrator import SimulationDiverged
+
+    with pytest.raises(SimulationDiverged, match="not finite"):
+        sim.check(1, 1e-3, bad.q, bad.v, bad.v_abs_max)
