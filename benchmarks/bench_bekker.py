@@ -139,7 +139,8 @@ def main(argv=None) -> int:
                                             n_quad=law.n_quad, lateral=True), args.repeats)
     print(f"   {'bare NumPy kernel wong_reece (forces only, lateral)':52s} median {med * 1e6:.1f}, "
           f"min {lo * 1e6:.1f} µs")
-    print("   targets: ≤ 100 µs per six-wheel evaluation (NumPy); ≤ 20 µs compiled")
+    print("   target (issue 4): ≤ 100 µs per six-wheel evaluation on this machine (the compiled path is the default;"
+          " the NumPy column is the ROVER_SIM_JIT=0 fallback)")
 
     slips = np.linspace(-0.5, 0.9, 10)
     r, b, W = 0.15, 0.10, 100.0

@@ -47,11 +47,18 @@ EVERY = 10
 
 
 class _Frozen:
+    """A recorded operator; each selection of rows made once (the integrator's is built once per
+    step too), so the timing is the law's, not this stand-in's fancy indexing."""
+
     def __init__(self, W, u_free):
         self._W, self._u = W, u_free
+        self._sel = {}
 
     def delassus(self, rows=None):
-        return delassus_rows(self._W, rows)
+        W = self._sel.get(rows)
+        if W is None:
+            W = self._sel[rows] = delassus_rows(self._W, rows)
+        return W
 
     def u_free(self):
         return self._u

@@ -36,7 +36,9 @@ How to add a contact law
     ``lam_w`` (nw, 6) always; ``G = ∂lam_w/∂u_c`` (nw, 6, 6) where the law can give it (it lets
     stiff laws run at millisecond steps); ``rows`` for a constraint law (ideal rolling).
     If the law needs the step's dynamics (stiction solved at the velocity level), set the class
-    attribute ``needs_dynamics = True`` and read ``problem.dyn``.
+    attribute ``needs_dynamics = True`` and read ``problem.dyn``; ask ``dyn.delassus(rows)`` for
+    only the wrench components the law uses (``(0, 1, 2)``: forces) — the integrator then
+    computes only those rows.
 4.  If the law has state, implement :meth:`ContactLaw.advance`, which receives the contact
     velocity ``u_next`` and the wrench actually applied over the step and returns the new state.
     Never mutate the ``problem``, the old state or any input array: return new arrays.
@@ -48,6 +50,12 @@ How to add a contact law
 7.  Add it to nothing else: the contract tests in ``tests/test_law_contract.py`` run over every
     registered law (shapes, finiteness, no mutation, unilateral normal force, friction cone,
     dissipation).  Add a physics test with a closed form or an independent computation.
+8.  Speed (optional): write it in NumPy first — that is the reference.  If a profile shows the
+    law's small-array calls dominate, add a loop kernel decorated with
+    :func:`contact_laws._jit.njit`, select it at call time with ``_jit.ENABLED`` (keep the NumPy
+    path for ``ROVER_SIM_JIT=0``), store numeric parameters as floats (an int compiles a second
+    version), check array shapes once (the kernel reads without bounds checks), and test it
+    against the NumPy path on random and edge-case problems (``tests/test_bekker_jit.py``).
 """
 from __future__ import annotations
 
