@@ -61,41 +61,15 @@ def problem(k: int, h: float, nw: int = 6) -> ContactProblem:
                           slip=slip_ratio(v_x, r * omega), slip_angle=np.zeros(nw))
 
 
-class _Recorder:
-    """Wraps a simulator's law: records (problem, u_next) of the steps it sees."""
-
-    def __init__(self, law):
-        self.law, self.steps, self.on = law, [], False
-
-    def __getattr__(self, name):
-        return getattr(self.law, name)
-
-    def evaluate(self, P, S):
-        return self.law.evaluate(P, S)
-
-    def advance(self, P, S, u_next, lam):
-        new = self.law.advance(P, S, u_next, lam)
-        if self.on:
-            self.steps.append((P, np.array(u_next, copy=True)))
-            if len(self.steps) == 1:
-                self.first_state = S
-        return new
-
-
 def record_run(t_from: float = 1.6, t_to: float = 2.2):
     """The law, its state at ``t_from`` and the (problem, u_next) of every step to ``t_to``."""
     from rover_sim.scenario import build, load_scenario
+    from rover_sim.testing import record_law
 
     scn = load_scenario(FLAT, [f"sim.duration={t_to}"], law="elastoplastic")
     sim, q, v = build(scn)
-    rec = _Recorder(sim.law)
-    sim.law = rec
-    state = sim.initial_state()
-    for k in range(int(round(t_to / sim.h))):
-        rec.on = k * sim.h >= t_from - 1e-12
-        res = sim.step(q, v, k * sim.h, state)
-        q, v, state = res.q, res.v, res.state
-    return rec.law, rec.first_state, rec.steps
+    records = record_law(sim, q, v, t_to, 1, t_from)
+    return sim.law, records[0][1], [(p, u_next) for p, _, u_next, _ in records]
 
 
 def time_chain(law, start, steps, compiled: bool, repeat: int) -> tuple[float, float]:

@@ -21,7 +21,6 @@ the law replacing the scenario's with its default parameters.  Targets (issue 8 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import subprocess
 import sys
@@ -35,8 +34,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from contact_laws import _jit, make_law  # noqa: E402
-from contact_laws.base import delassus_rows  # noqa: E402
 from rover_sim.scenario import build, load_scenario  # noqa: E402
+from rover_sim.testing import record_law  # noqa: E402
 
 from machine import machine_block  # noqa: E402  (benchmarks/machine.py)
 
@@ -46,60 +45,10 @@ LAWS = ("ideal_rolling", "visco_elastic", "coulomb")
 EVERY = 10
 
 
-class _Frozen:
-    """A recorded operator; each selection of rows made once (the integrator's is built once per
-    step too), so the timing is the law's, not this stand-in's fancy indexing."""
-
-    def __init__(self, W, u_free):
-        self._W, self._u = W, u_free
-        self._sel = {}
-
-    def delassus(self, rows=None):
-        W = self._sel.get(rows)
-        if W is None:
-            W = self._sel[rows] = delassus_rows(self._W, rows)
-        return W
-
-    def u_free(self):
-        return self._u
-
-
-class _Recorder:
-    """Stands in for the simulator's law and keeps every EVERY-th step's inputs."""
-
-    def __init__(self, law):
-        self.law, self.k, self.records, self._cur = law, 0, [], None
-
-    def __getattr__(self, name):
-        return getattr(self.law, name)
-
-    def evaluate(self, problem, state):
-        out = self.law.evaluate(problem, state)
-        if self.k % EVERY == 0:
-            dyn = None
-            if problem.dyn is not None:
-                dyn = _Frozen(problem.dyn.delassus().copy(), problem.dyn.u_free().copy())
-            self._cur = (dataclasses.replace(problem, dyn=dyn), state)
-        return out
-
-    def advance(self, problem, state, u_next, lam_applied):
-        new = self.law.advance(problem, state, u_next, lam_applied)
-        if self._cur is not None:
-            self.records.append(self._cur + (u_next.copy(), lam_applied.copy()))
-            self._cur = None
-        self.k += 1
-        return new
-
-
 def record(rover: str, law: str):
     path, seconds = ROVERS[rover]
     sim, q, v = build(load_scenario(ROOT / path, law=law))
-    sim.law = rec = _Recorder(sim.law)
-    state, t = sim.initial_state(), 0.0
-    for k in range(int(round(seconds / sim.h))):
-        res = sim.step(q, v, t, state)
-        q, v, state, t = res.q, res.v, res.state, (k + 1) * sim.h
-    return sim.h, sim.nw, rec.records
+    return sim.h, sim.nw, record_law(sim, q, v, seconds, EVERY)
 
 
 def per_call(fn, records, repeats: int) -> tuple[float, float]:

@@ -85,7 +85,8 @@ from .trace import SCHEMA_VERSION, TraceError, atomic_write, read_trace, write_t
 __all__ = ["TOLERANCES", "UNITS", "REGEN_ENV", "Report", "SeriesResult", "IncompatibleTraces",
            "GoldenMismatch", "GoldenMissing", "compare_traces", "assert_matches_golden",
            "write_golden", "run_scenario", "thin", "load", "regenerate_requested",
-           "parse_tolerances", "compare_command", "summary_numbers", "config_hash"]
+           "parse_tolerances", "compare_command", "summary_numbers", "config_hash",
+           "FrozenDynamics", "LawRecorder", "record_law"]
 
 #: environment variable that makes :func:`assert_matches_golden` rewrite goldens ("1", "true", "yes")
 REGEN_ENV = "ROVER_SIM_REGEN_GOLDEN"
@@ -775,3 +776,73 @@ def pytest_configure(config) -> None:  # pragma: no cover
         on = False
     if on:
         os.environ[REGEN_ENV] = "1"
+
+
+# ------------------------------------------------------------------ recording a law's inputs
+class FrozenDynamics:
+    """A :class:`~contact_laws.base.DynamicsOperator` with a recorded full W (6 nw, 6 nw) and
+    u_free: lets a recorded :class:`~contact_laws.base.ContactProblem` be replayed through a law
+    without the integrator.  A selection of rows is made once and kept."""
+
+    def __init__(self, W: np.ndarray, u_free: np.ndarray):
+        self._W, self._u = W, u_free
+        self._sel: dict = {}
+
+    def delassus(self, rows=None) -> np.ndarray:
+        from contact_laws.base import delassus_rows
+
+        key = None if rows is None else tuple(rows)
+        W = self._sel.get(key)
+        if W is None:
+            W = self._sel[key] = delassus_rows(self._W, key)
+        return W
+
+    def u_free(self) -> np.ndarray:
+        return self._u
+
+
+class LawRecorder:
+    """Stands in for a simulator's law (``sim.law = LawRecorder(sim.law)``) and records the law's
+    inputs and outputs of a real run: ``records`` gets ``(problem, state, u_next, lam_applied)``
+    of every ``every``-th step from time ``t_from`` on, the problem's dynamics operator (if any)
+    frozen as :class:`FrozenDynamics`.  Everything else is the wrapped law's."""
+
+    def __init__(self, law, every: int = 1, t_from: float = -np.inf):
+        self.law, self.every, self.t_from = law, int(every), float(t_from)
+        self.records: list = []
+        self._k, self._cur = 0, None
+
+    def __getattr__(self, name):
+        return getattr(self.law, name)
+
+    def evaluate(self, problem, state):
+        out = self.law.evaluate(problem, state)
+        if self._k % self.every == 0 and problem.t >= self.t_from - 1e-12:
+            dyn = problem.dyn
+            if dyn is not None:
+                dyn = FrozenDynamics(dyn.delassus().copy(), dyn.u_free().copy())
+            self._cur = (dataclasses.replace(problem, dyn=dyn), state)
+        return out
+
+    def advance(self, problem, state, u_next, lam_applied):
+        new = self.law.advance(problem, state, u_next, lam_applied)
+        if self._cur is not None:
+            self.records.append(self._cur + (u_next.copy(), lam_applied.copy()))
+            self._cur = None
+        self._k += 1
+        return new
+
+
+def record_law(sim, q: np.ndarray, v: np.ndarray, seconds: float, every: int = 1,
+               t_from: float = -np.inf) -> list:
+    """Run ``sim`` from (q, v) for ``seconds`` and return :class:`LawRecorder`'s records."""
+    law = sim.law
+    sim.law = rec = LawRecorder(law, every, t_from)
+    try:
+        state, t = sim.initial_state(), 0.0
+        for k in range(int(round(seconds / sim.h))):
+            res = sim.step(q, v, t, state)
+            q, v, state, t = res.q, res.v, res.state, (k + 1) * sim.h
+    finally:
+        sim.law = law
+    return rec.records

@@ -171,7 +171,6 @@ def test_compiled_law_matches_numpy_on_random_states(case):
 def _edge_problems():
     """Named wheel states at the edges of the law's regimes (6 wheels each, r, b varied)."""
     r = np.array([0.125, 0.125, 0.06, 0.25, 0.4, 0.125])
-    b = np.array([0.16, 0.16, 0.05, 0.15, 0.3, 0.16])
     z = np.array([0.02, 0.03, 0.004, 0.025, 0.05, 0.02])
     one = np.ones(6)
     yield "driving", rolling_u(0.1 * one, [0.05, 0.2, 0.4, 0.6, 0.8, 0.95], r, v_n=-0.003), z

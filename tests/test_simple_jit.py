@@ -21,8 +21,9 @@ from hypothesis import strategies as st
 
 from contact_laws import _jit, make_law
 from contact_laws import simple as S
-from contact_laws.base import ContactProblem, delassus_rows
+from contact_laws.base import ContactProblem
 from contact_laws.kinematics import slip_angle, slip_ratio
+from rover_sim.testing import FrozenDynamics, record_law
 
 from .conftest import SCENARIOS
 
@@ -44,19 +45,6 @@ pytestmark = pytest.mark.skipif(not _jit.ENABLED,
 
 
 # --------------------------------------------------------------------------------- inputs
-class FrozenDynamics:
-    """A dynamics operator with fixed W and u_free (recorded, or made up)."""
-
-    def __init__(self, W, u_free):
-        self._W, self._u = W, u_free
-
-    def delassus(self, rows=None):
-        return delassus_rows(self._W, rows)
-
-    def u_free(self):
-        return self._u
-
-
 class NoDynamics:
     """Fails the test if a law asks for the step's dynamics."""
 
@@ -66,44 +54,11 @@ class NoDynamics:
     u_free = delassus
 
 
-class _Recorder:
-    """Wraps a simulator's law; keeps (problem with frozen W/u_free, state, u_next, lam_applied)
-    of every ``every``-th step."""
-
-    def __init__(self, law, every):
-        self.law, self.every, self.k, self.records, self._cur = law, every, 0, [], None
-
-    def __getattr__(self, name):
-        return getattr(self.law, name)
-
-    def evaluate(self, problem, state):
-        out = self.law.evaluate(problem, state)
-        if self.k % self.every == 0:
-            dyn = None
-            if problem.dyn is not None:
-                dyn = FrozenDynamics(problem.dyn.delassus().copy(), problem.dyn.u_free().copy())
-            self._cur = (dataclasses.replace(problem, dyn=dyn), state)
-        return out
-
-    def advance(self, problem, state, u_next, lam_applied):
-        new = self.law.advance(problem, state, u_next, lam_applied)
-        if self._cur is not None:
-            self.records.append(self._cur + (u_next.copy(), lam_applied.copy()))
-            self._cur = None
-        self.k += 1
-        return new
-
-
 def record(scenario: str, law: str, seconds: float, every: int):
     from rover_sim.scenario import build, load_scenario
 
     sim, q, v = build(load_scenario(SCENARIOS / scenario, law=law))
-    sim.law = rec = _Recorder(sim.law, every)
-    state, t = sim.initial_state(), 0.0
-    for k in range(int(round(seconds / sim.h))):
-        res = sim.step(q, v, t, state)
-        q, v, state, t = res.q, res.v, res.state, (k + 1) * sim.h
-    return rec.records
+    return record_law(sim, q, v, seconds, every)
 
 
 @pytest.fixture(scope="module")
