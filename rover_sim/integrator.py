@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -241,6 +242,14 @@ class _Dynamics:
 _NO_FACTOR = np.empty((0, 0))
 
 
+@functools.lru_cache(maxsize=64)
+def _wrench_rows(nw: int, rows) -> np.ndarray:
+    """:func:`contact_laws.base.wrench_rows`, once per (nw, rows): a law asks every step."""
+    sel = wrench_rows(nw, rows)
+    sel.flags.writeable = False
+    return sel
+
+
 class _CompiledDynamics:
     """:class:`_Dynamics`' operator through :func:`rover_sim._kernels.dyn_build` (lazy; once per
     set of rows asked for)."""
@@ -254,7 +263,7 @@ class _CompiledDynamics:
 
     def _build(self, rows):
         M, c, f, D, h, A_w, A_J, b_J, v = self._args
-        sel = wrench_rows(A_w.shape[0] // 6, rows)
+        sel = _wrench_rows(A_w.shape[0] // 6, rows)
         W, u_free = np.empty((sel.size, sel.size)), np.empty((A_w.shape[0] // 6, 6))
         Lr = np.empty((M.shape[0], M.shape[0]))
         if not K.dyn_build(M, c, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
@@ -386,6 +395,10 @@ class Simulator:
             for iv in ivs:
                 ops.append([K.OP_SPEED if cmd.kind == "speed" else K.OP_TORQUE, iv, 0, 0, 0, c])
                 vals.append([cmd.gain, cmd.limit, 0.0, 0.0])
+        # Schedule holds its last value from its last knot on (Schedule.__call__)
+        self._cmd_t_end = max((value.times[-1] for value, _ in self._cmd_compiled), default=-math.inf)
+        self._cmd_val_end = np.array([float(value.values[-1]) for value, _ in self._cmd_compiled])
+        self._cmd_val_end.flags.writeable = False
         self._ops = np.array(ops, dtype=np.int64).reshape(-1, 6)
         self._vals = np.array(vals, dtype=float).reshape(-1, 4)
 
@@ -393,7 +406,10 @@ class Simulator:
         """:meth:`_actuation` through ``_kernels.actuate`` (same arithmetic)."""
         nv, h, alpha = self.model.nv, self.h, self.baumgarte
         th = t + h   # efforts act over [t, t+h]; velocity-level targets are for v_{k+1}, at t+h
-        cmd_val = np.array([value(th) if speed else value(t) for value, speed in self._cmd_compiled])
+        if t >= self._cmd_t_end:       # every schedule past its last knot: constant values
+            cmd_val = self._cmd_val_end
+        else:
+            cmd_val = np.array([value(th) if speed else value(t) for value, speed in self._cmd_compiled])
         f, D, b_J = np.empty(nv), np.empty(nv), np.empty(self._A_J.shape[0])
         K.actuate(q, v, cmd_val, h, alpha, self._ops, self._vals, f, D, b_J)
         for cmd, ivs, iqs, cont, sl in self._plan_rows:

@@ -111,7 +111,7 @@ def test_compiled_actuation_matches_python():
     ]
     sim = Simulator(model, Flat(), make_law("visco_elastic"), cmds, h=1e-3, gravity=3.711)
     rng = np.random.default_rng(3)
-    for t in (0.0, 0.3, 0.9995, 2.0):
+    for t in (0.0, 0.3, 0.9995, 1.0, 2.0):   # 1.0, 2.0: past the ramp's last knot (cached values)
         q = pin.randomConfiguration(model.pin_model, -np.ones(model.nq), np.ones(model.nq))
         v = rng.normal(scale=3.0, size=model.nv)
         ref = sim._actuation(t, q, v)
