@@ -181,6 +181,10 @@ def _summary(scn, sim, trace, wall: float, out: str | None) -> str:
         lines.append(_rig_line(trace, sim.built.rig))
     rtf = sim_time / wall if wall > 0 else float("inf")
     lines.append(f"  wall time     {wall:.2f} s, real-time factor {rtf:.2f}")
+    warm = getattr(sim, "warm_up_s", 0.0)
+    if warm > 1.0:
+        lines.append(f"  first step    {warm:.1f} s before the run: compiling the kernels "
+                     f"(once; Numba caches them for later runs)")
     if out:
         lines.append(f"  trace         {out}")
     return "\n".join(lines)
@@ -231,6 +235,18 @@ def _diverged(scn, exc) -> Exception:
     return ScenarioError(scn.file, "sim", f"{exc}; try a smaller sim.dt or other contact.params")
 
 
+def _warm_up(sim, q0, v0) -> float:
+    """Seconds of one step, discarded: the first step of a process compiles the Numba kernels (or
+    loads them from Numba's cache), which is not simulation time.  Laws never mutate their state
+    and the simulator is constant, so the run that follows is unchanged."""
+    t0 = time.perf_counter()
+    try:
+        sim.step(q0, v0, 0.0, sim.initial_state())
+    except Exception:  # noqa: BLE001 - the run itself reports whatever this step would raise
+        pass
+    return time.perf_counter() - t0
+
+
 def cmd_run(args) -> int:
     from .integrator import SimulationDiverged
     from .scenario import build, load_scenario
@@ -240,6 +256,7 @@ def cmd_run(args) -> int:
     scn = load_scenario(args.scenario, args.set or (), args.law)
     sim, q0, v0 = build(scn)
     out = None if args.no_trace else (args.output or f"{scn.name}.npz")
+    warm = _warm_up(sim, q0, v0)
     cb, close = _progress(scn.n_steps + 1)
     t0 = time.perf_counter()
     try:
@@ -249,6 +266,7 @@ def cmd_run(args) -> int:
     finally:
         close()
     wall = time.perf_counter() - t0
+    sim.warm_up_s = warm
     _check_forces(scn, sim, trace)
     if out:
         channels = dict(trace.channels)
