@@ -24,6 +24,11 @@ and the system solved again.  Then ``q_{k+1} = pin.integrate(q_k, h v_{k+1})``.
 
 The integrator never asks which law it holds: a law's needs reach it through :class:`LawOutput`
 (``G``, ``rows``) and ``needs_dynamics`` (the Delassus operator of the step, built lazily).
+
+Two implementations of the same step: :meth:`Simulator._step_compiled` (the default when Numba is
+available: the kernels of :mod:`rover_sim._kernels`) and the NumPy/LAPACK path below it (the
+reference, and what ``ROVER_SIM_JIT=0`` runs).  ``tests/test_step_jit.py`` holds them to the same
+step from the same state.
 """
 from __future__ import annotations
 
