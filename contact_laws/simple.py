@@ -57,6 +57,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _jit
+from ._linalg import lu as _lu, lu_solve as _lu_solve
 from .base import ConstraintRows, ContactLaw, ContactProblem, LawOutput, check_range, param, register
 
 
@@ -477,38 +478,6 @@ def _any_true(b):
 
 
 @_jit.njit
-def _lu_solve(K, rhs):
-    """In place: ``rhs ← K⁻¹ rhs`` by Gaussian elimination with partial pivoting (LAPACK
-    ``gesv``'s algorithm, as ``np.linalg.solve``), K overwritten.  False if a pivot is exactly
-    zero (``np.linalg.solve`` raises ``LinAlgError`` then)."""
-    n = rhs.shape[0]
-    for k in range(n):
-        p, big = k, abs(K[k, k])
-        for i in range(k + 1, n):
-            if abs(K[i, k]) > big:     # the first largest, as LAPACK's idamax
-                p, big = i, abs(K[i, k])
-        if big == 0.0:
-            return False
-        if p != k:
-            for j in range(k, n):
-                K[k, j], K[p, j] = K[p, j], K[k, j]
-            rhs[k], rhs[p] = rhs[p], rhs[k]
-        piv = K[k, k]
-        for i in range(k + 1, n):
-            m = K[i, k] / piv
-            if m != 0.0:               # the slide and off-ground rows are mostly zeros
-                for j in range(k + 1, n):
-                    K[i, j] -= m * K[k, j]
-                rhs[i] -= m * rhs[k]
-    for k in range(n - 1, -1, -1):
-        s = rhs[k]
-        for j in range(k + 1, n):
-            s -= K[k, j] * rhs[j]
-        rhs[k] = s / K[k, k]
-    return True
-
-
-@_jit.njit
 def _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, k_t, d_t, K, rhs):
     """Fills ``K λ = rhs`` for (F_t, F_l, F_n) of all wheels given their modes; mirrors
     ``Coulomb._solve`` (``Wf = h W`` on the translational rows, 3 nw × 3 nw)."""
@@ -616,6 +585,7 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                     Wf[3 * i + a, 3 * j + b] = h * W[3 * i + a, 3 * j + b]
     K = np.empty((n, n))
     rhs = np.empty(n)
+    piv = np.empty(n, dtype=np.int64)
     u_T = np.empty((nw, 2))
     for i in range(nw):
         active[i] = in_contact[i]
@@ -625,8 +595,9 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
     for _ in range(max_iter):
         _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, k_t, d_t,
                         K, rhs)
-        if not _lu_solve(K, rhs):
+        if not _lu(K, piv):                     # np.linalg.solve's algorithm (getrf + getrs)
             return -1, False
+        _lu_solve(K, piv, rhs.reshape(n, 1))
         n_solves += 1
         for i in range(nw):
             for a in range(3):

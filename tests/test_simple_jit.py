@@ -267,16 +267,19 @@ def test_coulomb_deterministic(recorded):
 
 
 def test_lu_solve_matches_numpy_and_flags_singular():
+    """The LU coulomb solves its system with (contact_laws._linalg, shared with the integrator)."""
     rng = np.random.default_rng(3)
     for n in (1, 3, 12, 18):
         K = rng.normal(size=(n, n))
         rhs = rng.normal(size=n)
         x = rhs.copy()
-        assert S._lu_solve(K.copy(), x)
+        F, piv = K.copy(), np.empty(n, dtype=np.int64)
+        assert S._lu(F, piv)
+        S._lu_solve(F, piv, x.reshape(n, 1))
         ref = np.linalg.solve(K, rhs)
         assert np.abs(x - ref).max() <= 1e-10 * np.abs(ref).max()
     K = np.ones((4, 4))
-    assert not S._lu_solve(K, np.ones(4))
+    assert not S._lu(K, np.empty(4, dtype=np.int64))
 
 
 def test_disabled_flag_selects_numpy(monkeypatch):

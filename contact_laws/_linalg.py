@@ -1,0 +1,155 @@
+"""Small dense linear algebra for the compiled kernels (n ≈ 20): Cholesky, LU with partial
+pivoting, their substitutions, and an inner product.
+
+The factorisations LAPACK's ``potrf`` / ``getrf`` compute, written as loops so that Numba compiles
+them into the callers (a LAPACK call from a kernel costs more than the arithmetic at this size).
+Used by the integrator's step (:mod:`rover_sim._kernels`) and by the ``coulomb`` law; NumPy
+only, like the rest of this package.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import njit
+
+# A block of right-hand sides is B (n, m), one per column.  Substitutions run row by row and
+# update whole rows B[i, :] (contiguous, long: the compiler vectorises them), skipping the zeros
+# of the factor (M̃ of a kinematic tree is sparse) — the loop order of BLAS ``trsm`` for
+# row-major data, with the same arithmetic per entry.
+
+
+@njit
+def chol(A):
+    """In place: the lower triangle of A ← L with A = L Lᵀ.  False if A is not positive definite."""
+    n = A.shape[0]
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not d > 0.0:
+            return False
+        d = np.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    return True
+
+
+@njit
+def _axpy_row(B, i, k, a):
+    """B[i, :] −= a B[k, :]."""
+    for c in range(B.shape[1]):
+        B[i, c] -= a * B[k, c]
+
+
+@njit
+def _scale_row(B, i, d):
+    for c in range(B.shape[1]):
+        B[i, c] /= d
+
+
+@njit
+def chol_forward(L, B):
+    """In place B ← L⁻¹ B."""
+    n = L.shape[0]
+    for i in range(n):
+        for k in range(i):
+            if L[i, k] != 0.0:
+                _axpy_row(B, i, k, L[i, k])
+        _scale_row(B, i, L[i, i])
+
+
+@njit
+def chol_backward(L, B):
+    """In place B ← L⁻ᵀ B."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            if L[k, i] != 0.0:
+                _axpy_row(B, i, k, L[k, i])
+        _scale_row(B, i, L[i, i])
+
+
+@njit
+def lu(A, piv):
+    """In place LU with partial pivoting (P A = L U, unit L below the diagonal); False if singular."""
+    n = A.shape[0]
+    for j in range(n):
+        p = j
+        amax = abs(A[j, j])
+        for i in range(j + 1, n):
+            if abs(A[i, j]) > amax:
+                amax, p = abs(A[i, j]), i
+        piv[j] = p
+        if amax == 0.0:
+            return False
+        if p != j:
+            for k in range(n):
+                A[j, k], A[p, k] = A[p, k], A[j, k]
+        inv = 1.0 / A[j, j]
+        for i in range(j + 1, n):
+            A[i, j] *= inv
+            lij = A[i, j]
+            if lij != 0.0:
+                for k in range(j + 1, n):
+                    A[i, k] -= lij * A[j, k]
+    return True
+
+
+@njit
+def lu_solve(A, piv, B):
+    """In place B ← A⁻¹ B from :func:`lu`'s factors."""
+    n = A.shape[0]
+    for j in range(n):
+        p = piv[j]
+        if p != j:
+            for c in range(B.shape[1]):
+                B[j, c], B[p, c] = B[p, c], B[j, c]
+    for i in range(n):
+        for k in range(i):
+            if A[i, k] != 0.0:
+                _axpy_row(B, i, k, A[i, k])
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            if A[i, k] != 0.0:
+                _axpy_row(B, i, k, A[i, k])
+        _scale_row(B, i, A[i, i])
+
+
+@njit
+def factor(A, symmetric, piv):
+    """Cholesky if ``symmetric`` and PD (returns 1), else LU (2); 0 if singular.  In place."""
+    if symmetric:
+        W = A.copy()
+        if chol(W):
+            A[:, :] = W
+            return 1
+    return 2 if lu(A, piv) else 0
+
+
+@njit
+def fsolve(A, kind, piv, B):
+    """In place B ← A⁻¹ B with A factored by :func:`factor` (kind 1 or 2), or kind 3: A is the
+    Cholesky factor of the reversed matrix (Π M̃ Πᵀ = L Lᵀ, Π reverses the order: :func:`dyn_build`)."""
+    if kind == 1:
+        chol_forward(A, B)
+        chol_backward(A, B)
+    elif kind == 3:
+        Br = B[::-1].copy()
+        chol_forward(A, Br)
+        chol_backward(A, Br)
+        B[:, :] = Br[::-1]
+    else:
+        lu_solve(A, piv, B)
+
+
+@njit(reduce=True)
+def dot(a, b):
+    """a·b, vectorised (the compiler may reassociate this sum: contact_laws._jit)."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
