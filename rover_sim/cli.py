@@ -15,7 +15,6 @@ Ctrl-C, with no partial file (every output goes through :func:`rover_sim.trace.a
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
 import sys
@@ -43,13 +42,6 @@ def _bad_input() -> tuple[type[BaseException], ...]:
 
     return (CliError, ScenarioError, ModelError, TerrainError, SoilFileError, ParameterError,
             TraceError, SimulationDiverged)
-
-
-def _versions() -> dict[str, str]:
-    import pinocchio
-
-    return {"rover_sim": __version__, "numpy": np.__version__, "pinocchio": pinocchio.__version__,
-            "python": sys.version.split()[0]}
 
 
 def _floats(text: str, option: str) -> list[float]:
@@ -123,26 +115,6 @@ def _terrain_sample(scn, sim, q0, channels) -> dict[str, np.ndarray]:
     return {"terrain_x": axes[0], "terrain_y": axes[1], "terrain_z": sim.terrain.height(X, Y)}
 
 
-def _law_params(law) -> dict[str, Any]:
-    return {f.name: getattr(law, f.name) for f in dataclasses.fields(law) if f.name != "soil"}
-
-
-def _meta(scn, sim, trace) -> dict[str, Any]:
-    m = sim.model
-    pm = m.pin_model
-    joints = [{"name": pm.names[j], "iq": pm.joints[j].idx_q, "iv": pm.joints[j].idx_v,
-               "nq": pm.joints[j].nq, "nv": pm.joints[j].nv} for j in range(1, pm.njoints)]
-    scenario = scn.as_dict()
-    return {"scenario": scenario, "law": scn.law.name, "law_params": _law_params(scn.law),
-            "soil": scenario["soil"]["resolved"], "versions": _versions(),
-            "row_names": trace.row_names, "wheel_names": trace.wheel_names,
-            "wheel_joints": [w.joint for w in m.wheels],
-            "wheel_radius": [w.radius for w in m.wheels], "wheel_width": [w.width for w in m.wheels],
-            "urdf": os.path.abspath(m.urdf), "floating": bool(m.floating), "joints": joints,
-            "dt": sim.h, "record_every": scn.record_every, "gravity": sim.gravity,
-            "energy_J": trace.energy_J, "testbed": sim.built.rig}
-
-
 def _row_work(trace, sim) -> float:
     """Positive work of the prescribed-velocity rows (a test bed's motors), from the samples, J."""
     rows, t = trace.row_names, trace["time"]
@@ -156,7 +128,7 @@ def _row_work(trace, sim) -> float:
     return work
 
 
-def _summary(scn, sim, trace, wall: float, out: str | None) -> str:
+def _summary(scn, sim, trace, wall: float, out: str | None, warm: float = 0.0) -> str:
     """The one-screen summary of a run: motion, slip, energy, a line per wheel, speed."""
     ch = trace.channels
     t, p = ch["time"], ch["base_position"]
@@ -181,7 +153,6 @@ def _summary(scn, sim, trace, wall: float, out: str | None) -> str:
         lines.append(_rig_line(trace, sim.built.rig))
     rtf = sim_time / wall if wall > 0 else float("inf")
     lines.append(f"  wall time     {wall:.2f} s, real-time factor {rtf:.2f}")
-    warm = getattr(sim, "warm_up_s", 0.0)
     if warm > 1.0:
         lines.append(f"  first step    {warm:.1f} s before the run: compiling the kernels "
                      f"(once; Numba caches them for later runs)")
@@ -251,7 +222,7 @@ def cmd_run(args) -> int:
     from .integrator import SimulationDiverged
     from .scenario import build, load_scenario
     from .simulate import simulate
-    from .trace import write_trace
+    from .trace import run_meta, write_trace
 
     scn = load_scenario(args.scenario, args.set or (), args.law)
     sim, q0, v0 = build(scn)
@@ -266,14 +237,13 @@ def cmd_run(args) -> int:
     finally:
         close()
     wall = time.perf_counter() - t0
-    sim.warm_up_s = warm
     _check_forces(scn, sim, trace)
     if out:
         channels = dict(trace.channels)
         channels["wheel_names"] = np.array(trace.wheel_names)
         channels.update(_terrain_sample(scn, sim, q0, channels))
-        write_trace(out, channels, _meta(scn, sim, trace))
-    print(_summary(scn, sim, trace, wall, out))
+        write_trace(out, channels, run_meta(scn, sim, trace))
+    print(_summary(scn, sim, trace, wall, out, warm))
     return 0
 
 
@@ -379,6 +349,7 @@ def _option_of(field: str) -> str:
 # ------------------------------------------------------------------------------ the others
 def cmd_check(args) -> int:
     from .scenario import build, load_scenario
+    from .trace import law_params
 
     scn = load_scenario(args.scenario, args.set or (), args.law)
     sim, q0, v0 = build(scn)
@@ -393,7 +364,7 @@ def cmd_check(args) -> int:
         print(f"    wheel    {w.name:<22} joint {w.joint:<26} r {w.radius:.4f} m  b {w.width:.4f} m")
     print(f"  terrain    {scn.terrain.kind}")
     print(f"  soil       {soil.name if soil else 'none'}")
-    print(f"  law        {scn.law.name} {_law_params(scn.law)}")
+    print(f"  law        {scn.law.name} {law_params(scn.law)}")
     print(f"  sim        dt {scn.sim.dt:g} s, duration {scn.sim.duration:g} s "
           f"({scn.n_steps} steps), gravity {scn.sim.gravity:g} m/s², record every "
           f"{scn.record_every} steps")

@@ -79,8 +79,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from . import __version__
-from .trace import SCHEMA_VERSION, TraceError, atomic_write, read_trace, write_trace
+from .trace import (SCHEMA_VERSION, TraceError, json_default, atomic_write, read_trace, run_meta,
+                    versions, write_trace)
 
 __all__ = ["TOLERANCES", "UNITS", "REGEN_ENV", "Report", "SeriesResult", "IncompatibleTraces",
            "GoldenMismatch", "GoldenMissing", "compare_traces", "assert_matches_golden",
@@ -569,20 +569,6 @@ def _paths(golden_path: str | os.PathLike) -> tuple[str, str, str]:
     return p, stem + ".json", stem + ".obtained.npz"
 
 
-def _versions() -> dict[str, str]:
-    import scipy
-
-    out = {"rover_sim": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
-           "python": sys.version.split()[0]}
-    try:
-        import pinocchio
-
-        out["pinocchio"] = pinocchio.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    return out
-
-
 def _arrays_and_meta(T: Mapping[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     arrays = {k: np.asarray(v) for k, v in T.items() if k != "meta"}
     return arrays, dict(T.get("meta") or {})
@@ -614,7 +600,7 @@ def write_golden(trace: Any, golden_path: str | os.PathLike, tolerances: Mapping
         "law": meta.get("law"), "law_params": meta.get("law_params"),
         "soil": (sc.get("soil") or {}).get("resolved") if isinstance(sc.get("soil"), dict) else None,
         "dt_s": (sc.get("sim") or {}).get("dt"), "duration_s": (sc.get("sim") or {}).get("duration"),
-        "versions": meta.get("versions") or _versions(),
+        "versions": meta.get("versions") or versions(),
         "samples": int(arrays["time"].shape[0]), "thinned_from_samples": n_full,
         "tolerances": tol, "units": dict(UNITS),
         "summary": summary_numbers(T),
@@ -737,28 +723,10 @@ def run_scenario(scenario: str | os.PathLike, overrides: Sequence[str] = (), law
     tr = simulate(sim, q0, v0, scn.sim.duration, scn.record_every)
     out = dict(tr.channels)
     out["wheel_names"] = np.array(tr.wheel_names)
-    pm = sim.model.pin_model
-    joints = [{"name": pm.names[j], "iq": pm.joints[j].idx_q, "iv": pm.joints[j].idx_v,
-               "nq": pm.joints[j].nq, "nv": pm.joints[j].nv} for j in range(1, pm.njoints)]
-    law_params = {f.name: getattr(scn.law, f.name) for f in dataclasses.fields(scn.law)
-                  if f.name != "soil"}
-    scd = scn.as_dict()
-    meta = {"scenario": scd, "law": scn.law.name, "law_params": law_params,
-            "soil": scd["soil"]["resolved"], "overrides": list(overrides),
-            "law_override": law, "versions": _versions(), "row_names": list(tr.row_names),
-            "wheel_names": list(tr.wheel_names), "joints": joints, "dt": sim.h,
-            "record_every": scn.record_every, "gravity": sim.gravity, "energy_J": tr.energy_J,
-            "testbed": sim.built.rig, "schema_version": SCHEMA_VERSION}
-    out["meta"] = json.loads(json.dumps(meta, default=_json_default))
+    meta = run_meta(scn, sim, tr)
+    meta.update(overrides=list(overrides), law_override=law, schema_version=SCHEMA_VERSION)
+    out["meta"] = json.loads(json.dumps(meta, default=json_default))
     return out
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    return str(o)
 
 
 # --------------------------------------------------------------------------- pytest plugin hooks

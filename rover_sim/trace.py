@@ -57,7 +57,7 @@ def write_trace(path: str, channels: Mapping[str, np.ndarray], meta: Mapping[str
     meta = dict(meta)
     meta["schema_version"] = SCHEMA_VERSION
     arrays = {k: np.asarray(v) for k, v in channels.items()}
-    arrays["meta"] = np.array(json.dumps(meta, sort_keys=True, default=_json_default))
+    arrays["meta"] = np.array(json.dumps(meta, sort_keys=True, default=json_default))
     validate(arrays, path)
 
     def _write(tmp):
@@ -67,10 +67,59 @@ def write_trace(path: str, channels: Mapping[str, np.ndarray], meta: Mapping[str
     atomic_write(path, _write, suffix=".npz")
 
 
-def _json_default(o):
+def versions() -> dict[str, str]:
+    """The versions a trace records (rover_sim and the numerical stack)."""
+    import sys
+
+    import scipy
+
+    out = {"rover_sim": _rover_sim_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+           "python": sys.version.split()[0]}
+    try:
+        import pinocchio
+
+        out["pinocchio"] = pinocchio.__version__
+    except ImportError:  # pragma: no cover
+        pass
+    return out
+
+
+def _rover_sim_version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def law_params(law) -> dict[str, Any]:
+    """A law's parameters by name (its soil is recorded separately, resolved)."""
+    import dataclasses
+
+    return {f.name: getattr(law, f.name) for f in dataclasses.fields(law) if f.name != "soil"}
+
+
+def run_meta(scn, sim, trace) -> dict[str, Any]:
+    """The ``meta`` of a trace of ``scn`` run on ``sim``: what ``rover-sim run`` writes, what
+    golden traces carry, and what playback and ``compare`` read (URDF, joints, wheels, rows)."""
+    m = sim.model
+    pm = m.pin_model
+    joints = [{"name": pm.names[j], "iq": pm.joints[j].idx_q, "iv": pm.joints[j].idx_v,
+               "nq": pm.joints[j].nq, "nv": pm.joints[j].nv} for j in range(1, pm.njoints)]
+    scenario = scn.as_dict()
+    return {"scenario": scenario, "law": scn.law.name, "law_params": law_params(scn.law),
+            "soil": scenario["soil"]["resolved"], "versions": versions(),
+            "row_names": list(trace.row_names), "wheel_names": list(trace.wheel_names),
+            "wheel_joints": [w.joint for w in m.wheels],
+            "wheel_radius": [w.radius for w in m.wheels], "wheel_width": [w.width for w in m.wheels],
+            "urdf": os.path.abspath(m.urdf), "floating": bool(m.floating), "joints": joints,
+            "dt": sim.h, "record_every": scn.record_every, "gravity": sim.gravity,
+            "energy_J": trace.energy_J, "testbed": sim.built.rig}
+
+
+def json_default(o):
+    """JSON for the NumPy values a meta may hold; anything else as its str()."""
     if isinstance(o, np.ndarray):
         return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
         return o.item()
     return str(o)
 

@@ -220,3 +220,19 @@ def test_regeneration_flag_and_missing_golden(tmp_path, monkeypatch):
     assert not obtained.exists()
     # within a loosened tolerance it passes
     assert rt.assert_matches_golden(b, golden, {"wheel_sinkage": 1e-5}).passed
+
+
+def test_run_scenario_meta_is_what_the_cli_writes_and_plays_back(tmp_path):
+    """run_scenario's meta is the CLI's (one builder: rover_sim.trace.run_meta) plus the overrides,
+    so a trace made through rover_sim.testing can be played back like a `rover-sim run` trace."""
+    from rover_sim import playback
+
+    scen = ROOT / "scenarios" / "rocker_bogie_flat_sand.toml"
+    T = rt.run_scenario(scen, overrides=["sim.duration=0.05"])
+    meta = T["meta"]
+    assert meta["overrides"] == ["sim.duration=0.05"] and meta["urdf"].endswith("rocker_bogie.urdf")
+    assert {"joints", "floating", "wheel_joints", "versions", "law_params"} <= set(meta)
+    path = tmp_path / "t.npz"
+    write_trace(path, {k: v for k, v in T.items() if k != "meta"}, meta)
+    info = playback.export_html(path, tmp_path / "t.html")
+    assert (tmp_path / "t.html").stat().st_size > 0 and info is not None

@@ -32,7 +32,6 @@ import datetime as _dt
 import json
 import math
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -49,6 +48,7 @@ if ROOT not in sys.path:  # run from a checkout without installing
 from contact_laws.bekker import (bekker_compaction_resistance, bekker_static_sinkage,  # noqa: E402
                                  steady_state, wong_reece)
 from contact_laws.soil import PRESETS, Soil, soil_to_mapping  # noqa: E402
+from rover_sim.trace import json_default  # noqa: E402
 
 DATA = os.environ.get("ROVER_SIM_CMU_DATA") or os.path.join(
     os.path.dirname(ROOT), "shared", "data", "cmu_3d_terramechanics_singlewheel_summary.csv")
@@ -1028,19 +1028,10 @@ def run(out_dir: str = HERE, jobs: int = 2, log: Callable[[str], None] = print,
         log(f"validation: {len(all_jobs)} dynamic test-bed runs on {jobs} process(es)")
         dyn = run_jobs(all_jobs, jobs)
         with open(os.path.join(out_dir, "results.json"), "w", encoding="utf-8") as fh:
-            json.dump({"dynamic": dyn}, fh, default=_json_default)   # replaced below; --reuse-dynamic
-    import scipy
+            json.dump({"dynamic": dyn}, fh, default=json_default)   # replaced below; --reuse-dynamic
+    from rover_sim.trace import versions as _versions
 
-    from rover_sim import __version__
-
-    versions = {"rover_sim": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
-                "python": platform.python_version()}
-    try:
-        import pinocchio
-
-        versions["pinocchio"] = pinocchio.__version__
-    except ImportError:  # pragma: no cover
-        pass
+    versions = _versions()
     res: dict[str, Any] = {
         "bekker": bekker_case(dyn), "wong_reece": wr_case(dyn), "seed000": seed_case(dyn),
         "ishigami": ish_case(dyn), "cmu": cmu_case(rows, fits, dyn),
@@ -1066,23 +1057,13 @@ def run(out_dir: str = HERE, jobs: int = 2, log: Callable[[str], None] = print,
 
     atomic_write(os.path.join(out_dir, "REPORT.md"), _w(text), suffix=".md")
     atomic_write(os.path.join(out_dir, "results.json"),
-                 _w(json.dumps(res, indent=1, default=_json_default) + "\n"), suffix=".json")
+                 _w(json.dumps(res, indent=1, default=json_default) + "\n"), suffix=".json")
     failed = [c["name"] for c in res["checks"] if not c["passed"]]
     log(f"validation: {len(res['checks']) - len(failed)} of {len(res['checks'])} checks pass; "
         f"report -> {os.path.join(out_dir, 'REPORT.md')} ({res['meta']['runtime_s']:.0f} s)")
     for f in failed:
         log(f"validation: FAILED: {f}")
     return res
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.bool_):
-        return bool(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
