@@ -42,6 +42,10 @@ How to add a contact law
 4.  If the law has state, implement :meth:`ContactLaw.advance`, which receives the contact
     velocity ``u_next`` and the wrench actually applied over the step and returns the new state.
     Never mutate the ``problem``, the old state or any input array: return new arrays.
+    Optional: a method ``steady_state(r, b, W, slips, gravity=9.81)`` returning a mapping of
+    columns (``slip, sinkage_m, drawbar_pull_N, torque_Nm, normal_load_N``, optional
+    ``converged``) is the law's single-wheel steady-state solver; ``rover-sim wheel`` uses it
+    instead of the dynamic test bed (``bekker`` has one).
 5.  Fill ``LawOutput.torque`` only if it differs from ``r F_t − M_l`` (it should not); diagnostics
     (sinkage, slip, slip angle, forces, torque) are computed uniformly by the integrator so laws
     compare column by column.

@@ -1068,6 +1068,12 @@ class BekkerLaw(ContactLaw):
         object.__setattr__(self, "_jit_tab", tab)
         object.__setattr__(self, "_jit_prm", prm)
 
+    def steady_state(self, r: float, b: float, W: float, slips, gravity: float = 9.81):
+        """:func:`steady_state` with this law's soil and options (``rover-sim wheel`` asks a law
+        for this method: the optional steady-state hook of :class:`~contact_laws.base.ContactLaw`)."""
+        return steady_state(self.soil, r, b, W, slips, rear_ratio=self.rear_ratio,
+                            lateral=self.lateral, bulldozing=self.bulldozing, gravity=gravity)
+
     def damping_coefficient(self, z, r, b, gravity: float = 9.81):
         """c_z [N·s/m] per wheel at sinkage z [m]: ``damping + 2ζ sqrt(k W / g)``.
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
-import inspect
 import io
 import os
 import signal
@@ -202,34 +201,17 @@ def _kill(ex: cf.ProcessPoolExecutor) -> None:
 # ------------------------------------------------------------------------- wheel command
 def _steady_from_solver(law, r: float, b: float, W: float, slips: Sequence[float],
                         gravity: float = 9.81):
-    """The law's own steady-state solver, or None if it has none."""
+    """The law's own steady-state solver (``law.steady_state(r, b, W, slips, gravity=…)``, a
+    mapping of columns), or None if it has none."""
     fn = getattr(law, "steady_state", None)
-    if callable(fn):
-        return fn(r, b, W, list(slips))
-    if law.name == "bekker":  # until the law carries the method: the module's solver, same options
-        from contact_laws import bekker
-
-        accepted = inspect.signature(bekker.steady_state).parameters
-        kw = {k: getattr(law, k) for k in ("rear_ratio", "lateral", "bulldozing")
-              if hasattr(law, k) and k in accepted}
-        if "gravity" in accepted:
-            kw["gravity"] = gravity
-        return bekker.steady_state(law.soil, r, b, W, list(slips), **kw)
-    return None
+    return fn(r, b, W, list(slips), gravity=gravity) if callable(fn) else None
 
 
-def _rows_from_solver(result: Any) -> list[SteadyRow]:
-    """Accept a mapping of columns or a sequence of row mappings (the solver's choice)."""
-    if isinstance(result, Mapping):
-        cols = {c: np.atleast_1d(np.asarray(result[c], float)) for c in COLUMNS}
-        ok = np.atleast_1d(result.get("converged", np.ones(cols["slip"].shape, bool)))
-        return [SteadyRow(*(float(cols[c][i]) for c in COLUMNS), steady=bool(ok[i]))
-                for i in range(cols["slip"].size)]
-    rows = []
-    for row in result:
-        get = row.get if isinstance(row, Mapping) else lambda k, d=None, o=row: getattr(o, k, d)
-        rows.append(SteadyRow(*(float(get(c)) for c in COLUMNS), steady=bool(get("converged", True))))
-    return rows
+def _rows_from_solver(result: Mapping[str, Any]) -> list[SteadyRow]:
+    cols = {c: np.atleast_1d(np.asarray(result[c], float)) for c in COLUMNS}
+    ok = np.atleast_1d(result.get("converged", np.ones(cols["slip"].shape, bool)))
+    return [SteadyRow(*(float(cols[c][i]) for c in COLUMNS), steady=bool(ok[i]))
+            for i in range(cols["slip"].size)]
 
 
 def wheel_scenario(law: str, soil: Mapping[str, Any], radius: float, width: float, load: float,
