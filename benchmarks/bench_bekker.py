@@ -38,10 +38,6 @@ from contact_laws.soil import get_soil  # noqa: E402
 from machine import machine_block  # noqa: E402  (benchmarks/machine.py)
 
 
-def machine() -> str:
-    return machine_block()
-
-
 def timed(f, repeats: int) -> tuple[float, float, float]:
     """(median, min, 90th percentile) wall time of f() in seconds."""
     for _ in range(max(10, repeats // 20)):
@@ -106,7 +102,7 @@ def main(argv=None) -> int:
     ap.add_argument("--soils", default="dry_sand,lunar_nominal,clayey_soil",
                     help="comma-separated presets for the steady-state comparison")
     args = ap.parse_args(argv)
-    print(machine())
+    print(machine_block())
 
     soil = get_soil("dry_sand")
     p = six_wheels()

@@ -45,10 +45,6 @@ from machine import load, machine_block  # noqa: E402  (benchmarks/machine.py)
 FLAT = ROOT / "scenarios" / "rocker_bogie_flat_sand.toml"
 
 
-def machine() -> str:
-    return machine_block()
-
-
 def problem(k: int, h: float, nw: int = 6) -> ContactProblem:
     r, b = np.full(nw, 0.15), np.full(nw, 0.10)
     v_x = np.full(nw, 0.2)
@@ -159,7 +155,7 @@ def main() -> None:
     ap.add_argument("--no-compile", action="store_true", help="skip the compile-time section")
     ap.add_argument("--whole-step", action="store_true", help="also time the whole simulator step")
     a = ap.parse_args()
-    print(machine())
+    print(machine_block())
     print(f"\n1. synthetic six wheels, evaluate + advance per step (min of {a.repeat} × {a.steps}):")
     print("                              wall µs   CPU µs")
     rows = {}

@@ -27,8 +27,16 @@ def versions() -> str:
         mj = mujoco.__version__
     except ImportError:
         mj = "not installed"
+    from contact_laws import _jit
+
+    try:
+        import numba
+        nb = numba.__version__
+    except ImportError:
+        nb = "not installed"
+    path = "compiled path" if _jit.ENABLED else "NumPy path (ROVER_SIM_JIT=0 or no Numba)"
     return (f"Python {platform.python_version()}, NumPy {np.__version__}, SciPy {scipy.__version__}, "
-            f"pinocchio {pinocchio.__version__}, mujoco {mj}")
+            f"pinocchio {pinocchio.__version__}, mujoco {mj}, numba {nb}; {path}")
 
 
 def load() -> str:

@@ -1,7 +1,7 @@
 """rover_sim speed figures: every rover × law, the steady-state solver, a sweep, and MuJoCo.
 
-    python benchmarks/run_benchmarks.py                 # everything (≈ 3–5 min on 2 cores)
-    python benchmarks/run_benchmarks.py --quick         # fewer steps and repeats (≈ 1 min)
+    python benchmarks/run_benchmarks.py                 # everything (≈ 20 s on 2 cores; ≈ 4 min with ROVER_SIM_JIT=0)
+    python benchmarks/run_benchmarks.py --quick         # fewer steps and repeats
     python benchmarks/run_benchmarks.py --rovers rocker_bogie --laws bekker,coulomb --no-sweep
 
 A script that prints; nothing here is a test and nothing asserts a time (DESIGN §2).  MuJoCo is
@@ -27,8 +27,8 @@ compare runs made at similar load.
 4. MuJoCo stepping the same rocker–bogie URDF at the same step size and gravity (free base,
    ground plane, wheel cylinders against it, the mimic differential as MuJoCo's equality, steering
    locked, wheel velocity servos with the scenario's gain and torque limit, same mass), driving
-   on flat ground; µs per ``mj_step`` and the ``coulomb`` and ``ideal_rolling`` rocker–bogie step
-   times of table 1 as ratios to it.
+   on flat ground; µs per ``mj_step``, and the ``coulomb`` and ``ideal_rolling`` rocker–bogie run
+   loops timed in alternation with it, round by round, as ratios (median over rounds).
 
 Rovers: ``rocker_bogie`` (scenarios/rocker_bogie_flat_sand.toml: dry sand, Mars gravity, wheels
 servoed to 0.8 rad/s), ``four_wheel`` (four_wheel_skid_turn.toml: sandy loam, skid turn),
@@ -289,10 +289,10 @@ def bench_mujoco(n_steps: int, repeats: int) -> dict | None:
         run_from(sim, *snap, min(50, n_steps), scn.record_every)     # warm caches
         ours[law] = (sim, snap)
 
-    def timed(fn):
+    def timed(fn, steps):
         t0, c0 = time.perf_counter(), time.thread_time()
         fn()
-        return (time.perf_counter() - t0) / n_steps, (time.thread_time() - c0) / n_steps
+        return (time.perf_counter() - t0) / steps, (time.thread_time() - c0) / steps
 
     def mj():
         for _ in range(n_steps):
@@ -300,9 +300,10 @@ def bench_mujoco(n_steps: int, repeats: int) -> dict | None:
 
     rounds = {"mujoco": [], "coulomb": [], "ideal_rolling": []}
     for _ in range(repeats):
-        rounds["mujoco"].append(timed(mj))
-        for law, (sim, snap) in ours.items():
-            rounds[law].append(timed(lambda: run_from(sim, *snap, n_steps, scn.record_every)))
+        rounds["mujoco"].append(timed(mj, n_steps))
+        for law, (sim, snap) in ours.items():   # simulate() runs n_steps + 1 steps
+            rounds[law].append(timed(lambda: run_from(sim, *snap, n_steps, scn.record_every),
+                                     n_steps + 1))
     mj_wall = [w for w, _ in rounds["mujoco"]]
     mj_cpu = [c for _, c in rounds["mujoco"]]
     out = {"us": statistics.median(mj_wall) * 1e6, "cpu_us": statistics.median(mj_cpu) * 1e6,
@@ -317,7 +318,7 @@ def bench_mujoco(n_steps: int, repeats: int) -> dict | None:
     return out
 
 
-def print_mujoco(mj: dict | None, rows: list[dict]) -> None:
+def print_mujoco(mj: dict | None) -> None:
     print("\n4. MuJoCo on the same rocker_bogie URDF, flat ground, same h and gravity, wheels "
           "servoed as in the scenario")
     print(machine_block())
@@ -366,7 +367,7 @@ def main(argv=None) -> int:
     if not a.no_sweep:
         print_sweep(bench_sweep(a.jobs))
     if not a.no_mujoco:
-        print_mujoco(bench_mujoco(a.steps, max(a.repeats, 7)), rows)
+        print_mujoco(bench_mujoco(a.steps, max(a.repeats, 7)))
     print(f"\nprocess peak RSS {_maxrss_mb():.0f} MB; {load()}")
     return 0
 

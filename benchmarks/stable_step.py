@@ -1,6 +1,6 @@
 """Largest stable and accurate step per law: the rocker–bogie on dry sand (a script that prints).
 
-    python benchmarks/stable_step.py                          # all laws, h = 0.25 … 10 ms
+    python benchmarks/stable_step.py                          # all laws, h = 0.5 … 50 ms (reference 0.25 ms)
     python benchmarks/stable_step.py --laws bekker --steps-ms 0.25,1,2,4 --duration 6
 
 The run is scenarios/rocker_bogie_flat_sand.toml (178 kg rocker–bogie, dry sand, Mars gravity,
@@ -47,10 +47,6 @@ H_REF_MS = 0.25
 from machine import machine_block  # noqa: E402  (benchmarks/machine.py)
 
 
-def machine() -> str:
-    return machine_block()
-
-
 def run(law: str, h: float, duration: float) -> dict:
     scn = load_scenario(SCENARIO, [f"sim.dt={h!r}", f"sim.duration={duration!r}",
                                    f"record.dt={max(h, 0.01)!r}"], law=law)
@@ -82,7 +78,7 @@ def main(argv=None) -> int:
     hs = sorted({float(x) for x in a.steps_ms.split(",")} - {H_REF_MS})
     print("Largest stable and accurate step, rover rocker_bogie, scenario rocker_bogie_flat_sand.toml "
           f"(dry sand, Mars), duration {duration:g} s")
-    print(machine())
+    print(machine_block())
     print(f"accurate: final base position within {a.tol:.0%} of the h = {H_REF_MS} ms run (relative to its "
           f"travel) and mean sinkage (t ≥ {duration / 2:g} s, all wheels) within {a.tol:.0%}")
     summary = []
@@ -127,7 +123,7 @@ def main(argv=None) -> int:
                 limit = f"inaccurate at {h_ms:g} ms ({note.strip()} error)"
         summary.append((law, largest, limit or f"ok up to the largest step tried ({hs[-1]:g} ms)"))
     print(f"\nsummary (rocker_bogie, dry sand, accurate to {a.tol:.0%} against h = {H_REF_MS} ms):")
-    print(machine())
+    print(machine_block())
     print(f"   {'law':14s} {'largest ok h [ms]':>18s}  first failure")
     for law, largest, limit in summary:
         print(f"   {law:14s} {('%g' % largest) if largest else '< ' + str(hs[0]):>18s}  {limit}")

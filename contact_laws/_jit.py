@@ -16,7 +16,8 @@ Options, and why:
 - no ``fastmath``: IEEE arithmetic, so the compiled and NumPy paths differ only by round-off and a
   run is bit-identical from one process to the next.  The one exception is opt-in, for inner
   products: ``njit(fn, reduce=True)`` lets the compiler reassociate the sum (and fuse multiply-add)
-  so that it vectorises (4–8× faster at n = 20; a plain loop is one chain of dependent additions).
+  so that it vectorises (2–3× faster on the Delassus build's Gram products, n = 20, measured
+  here; a plain loop is one chain of dependent additions).
   The order it picks is fixed in the machine code, so a run stays bit-identical on the same
   machine — as NumPy's BLAS is, which also sums in a CPU-dependent order.
 """

@@ -105,7 +105,7 @@ __all__ = ["wong_reece", "wong_reece_reference", "stress_distribution", "rim_wre
 _RATIO_MIN, _RATIO_MAX = 0.01, 0.99
 _SKID_MIN = 1e-6          # 1 + s floor in ν = 1/(1 + s): a locked wheel (s = −1) is fully sheared
 N_QUAD_DEFAULT = 8        # GL points per branch for the dynamic law (≤ 4.2e-4 vs quad on the test grid)
-N_QUAD_STEADY = 16        # per branch for the steady-state solver (tests: ≤ 1e-4 vs quad+brentq)
+N_QUAD_STEADY = 16        # per branch for the steady-state solver (≤ 5.4e-5 vs quad+brentq measured; tests allow 1e-3)
 STEADY_COLUMNS = ("slip", "sinkage_m", "drawbar_pull_N", "torque_Nm", "normal_load_N")
 
 
@@ -186,7 +186,7 @@ def _angles(z, s, r, c1, c2, rear_ratio):
 
 
 def _rim_sums(cos_t, sin_t, wts, sigma, tau, r, b):
-    """(F_t, F_n, T) from stresses at quadrature nodes, cos/sin given (shared by the kernel)."""
+    """(F_t, F_n, T) from stresses at quadrature nodes, cos/sin given (for :func:`rim_wrench`)."""
     ws, wt = wts * sigma, wts * tau
     rb = r * b
     F_t = rb * (np.vecdot(wt, cos_t) - np.vecdot(ws, sin_t))
@@ -1217,7 +1217,7 @@ class BekkerLaw(ContactLaw):
         O0[2] = np.where(push, F_n_out, 0.0)
         lam = np.zeros((nw, 6))
         G = np.zeros((nw, 6, 6))
-        lam[:, :3] = O0[:3].T                        # rows _ROWS = (0, 1, 2, 4)
+        lam[:, :3] = O0[:3].T                        # the law fills F_t, F_l, F_n and M_l
         lam[:, 4] = O0[3]
         G[:, :3] = J[:, :3]
         G[:, 4] = J[:, 3]
@@ -1227,4 +1227,3 @@ class BekkerLaw(ContactLaw):
         return LawOutput(lam_w=lam, G=G, extras=extras)
 
 
-_ROWS = (0, 1, 2, 4)   # rows of lam_w the law fills: F_t, F_l, F_n, M_l

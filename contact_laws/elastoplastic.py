@@ -129,7 +129,8 @@ Return mapping (stable at any step; h = 1–2 ms used in the tests):
   the return is exact for any increment; then σ = clip(σ_tr, 0, p_c) (no tension).
 * Shear: predictor τ_tr = τ + k_s Δj; if |τ_tr| > m(κ)(c + σ tan φ) a radial return in the
   (τ_t, τ_l) plane with Δκ from  |τ_tr| − k_s Δκ = (c + σ tanφ) m(κ + Δκ)  (g convex decreasing: Newton
-  from Δκ = 0 converges monotonically; 3 steps reach machine precision for the presets).
+  from Δκ = 0 converges monotonically; the code takes ``_NEWTON`` = 2 steps: k_s ≫ H' makes the
+  first nearly exact).
 * The two surfaces interact only through σ in f_s, and f_c does not depend on τ, so the staggered
   return (cap, then shear with the new σ) is the exact two-surface return, not an approximation.
 

@@ -663,31 +663,10 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
 
 
 @_jit.njit
-def _coulomb_evaluate_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t,
-                             max_iter, slip_tol, direction_tol):
-    """``Coulomb.evaluate_numpy``'s lam_w (nw, 6) with at least one wheel in contact, and the
-    number of linear solves (−1: singular system, −2: shapes that do not fit)."""
-    nw = z.shape[0]
-    if not _coulomb_shapes_ok(W, u_free, z, in_contact, delta, s_dir):
-        return np.zeros((nw, 6)), -2
-    x = np.empty((nw, 3))
-    active = np.empty(nw, dtype=np.bool_)
-    mode = np.empty(nw, dtype=np.int64)
-    n_solves, _ = _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir.copy(), h, mu, k_n,
-                                   d_n, k_t, d_t, max_iter, slip_tol, direction_tol, x, active,
-                                   mode)
-    lam = np.zeros((nw, 6))
-    for i in range(nw):
-        if active[i]:
-            for a in range(3):
-                lam[i, a] = x[i, a]
-    return lam, n_solves
-
-
-@_jit.njit
 def _coulomb_active_set_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t,
                                d_t, max_iter, slip_tol, direction_tol):
-    """``Coulomb.active_set_numpy``'s ``(x, active, mode, n_solves, fell_back)``."""
+    """``Coulomb.active_set_numpy``'s ``(x, active, mode, n_solves, fell_back)``
+    (``n_solves`` −1: singular system, −2: shapes that do not fit)."""
     nw = z.shape[0]
     x = np.empty((nw, 3))
     active = np.empty(nw, dtype=np.bool_)
@@ -698,6 +677,24 @@ def _coulomb_active_set_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_
                                            k_n, d_n, k_t, d_t, max_iter, slip_tol,
                                            direction_tol, x, active, mode)
     return x, active, mode, n_solves, fell_back
+
+
+@_jit.njit
+def _coulomb_evaluate_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t,
+                             max_iter, slip_tol, direction_tol):
+    """``Coulomb.evaluate_numpy``'s lam_w (nw, 6) with at least one wheel in contact, and the
+    number of linear solves (as :func:`_coulomb_active_set_kernel`)."""
+    x, active, _, n_solves, _ = _coulomb_active_set_kernel(
+        W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t, max_iter, slip_tol,
+        direction_tol)
+    lam = np.zeros((z.shape[0], 6))
+    if n_solves == -2:
+        return lam, n_solves
+    for i in range(z.shape[0]):
+        if active[i]:
+            for a in range(3):
+                lam[i, a] = x[i, a]
+    return lam, n_solves
 
 
 @_jit.njit

@@ -158,7 +158,8 @@ def test_sweep_rises_with_slip_and_agrees_with_wheel(tmp_path, capsys):
     np.testing.assert_allclose(wh["slip"], sw["slip"])
     W = 164.808
     for col in ("sinkage_m", "drawbar_pull_N", "torque_Nm", "normal_load_N"):
-        # 2 %; drawbar pull crosses zero near s = 0.15, so it is compared to 2 % of the load there
+        # 2 %; drawbar pull crosses zero near s = 0.15, so there it is compared to 2 % of 5 % of
+        # the load (0.1 % of W)
         scale = np.maximum(np.abs(wh[col]), 0.05 * W if col == "drawbar_pull_N" else 0.0)
         assert np.all(np.abs(sw[col] - wh[col]) <= 0.02 * scale), (col, sw[col], wh[col])
 

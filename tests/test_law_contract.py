@@ -163,8 +163,6 @@ def test_contract(name, data):
         else:
             u = problem.u_c
         P_T = lam[:, 0] * u[:, 0] + lam[:, 1] * u[:, 1] + lam[:, 4] * u[:, 4]
-        if law.needs_dynamics:
-            P_T = lam[:, 0] * u[:, 0] + lam[:, 1] * u[:, 1]
         assert np.all(P_T <= TOL["power_W"] * (1 + np.abs(lam).max())), P_T
     u_next = problem.u_c + rng.normal(0, 0.01, problem.u_c.shape)
     lam_applied = lam.copy()

@@ -63,7 +63,7 @@ def _close(a, b, rel, floor):
     return float(np.max(np.abs(a - b))), max(rel * float(np.max(np.abs(b))), floor)
 
 
-@pytest.mark.parametrize("law", sorted(set(available_laws()) - {"demo_law"}))
+@pytest.mark.parametrize("law", sorted(available_laws()))   # every registered law, plug-ins too
 @pytest.mark.parametrize("scenario,n_steps", CASES)
 def test_compiled_step_matches_numpy_step(scenario, n_steps, law):
     # ideal rolling cannot slip: a test bed that prescribes 20 % slip is a contradiction
