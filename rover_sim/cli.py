@@ -94,16 +94,10 @@ def _progress(n_steps: int):
 
 def _terrain_sample(scn, sim, q0, channels) -> dict[str, np.ndarray]:
     """The terrain over the driven area plus margin (playback never rebuilds the terrain)."""
-    import pinocchio as pin
-
     model = sim.model
-    data = model.pin_model.createData()
-    pin.forwardKinematics(model.pin_model, data, q0)
     base = channels["base_position"]
     reach = 0.0
-    for w in model.wheels:  # how far the wheels reach from the recorded base point
-        oMi = data.oMi[w.joint_id]
-        p = oMi.translation + oMi.rotation @ w.J_p_O
+    for w, p in zip(model.wheels, model.wheel_centres(q0)[0]):  # how far the wheels reach from the base
         reach = max(reach, float(np.linalg.norm((p - base[0])[:2])) + w.radius)
     pad = reach + scn.record.terrain_margin
     lo, hi = base[:, :2].min(axis=0) - pad, base[:, :2].max(axis=0) + pad

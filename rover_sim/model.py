@@ -94,6 +94,18 @@ class RoverModel:
         except KeyError:
             raise KeyError(f"unknown joint '{joint}' (joints: {', '.join(self.joint_index)})") from None
 
+    def wheel_centres(self, q: np.ndarray, data=None) -> tuple[np.ndarray, np.ndarray]:
+        """World wheel centres O (nw, 3) and spin axes (nw, 3) at q, by forward kinematics into
+        ``data`` (a Pinocchio Data; a new one if None).  For set-up and playback, not the step."""
+        pd = self.pin_model.createData() if data is None else data
+        pin.forwardKinematics(self.pin_model, pd, q)
+        W_p_O, axle = np.empty((self.nw, 3)), np.empty((self.nw, 3))
+        for i, w in enumerate(self.wheels):
+            oMi = pd.oMi[w.joint_id]
+            W_p_O[i] = oMi.translation + oMi.rotation @ w.J_p_O
+            axle[i] = oMi.rotation @ w.J_axis
+        return W_p_O, axle
+
     def create_data(self) -> "RoverData":
         return RoverData(self)
 

@@ -384,12 +384,11 @@ class Playback:
             self.W_p_C = np.asarray(tr["wheel_contact_point"], float)
         else:
             W_p_O, axle = np.empty((N, nw, 3)), np.empty((N, nw, 3))
+            names = [w.name for w in self.model.wheels]
+            order = [names.index(w.name) for w in self.wheels]   # the trace's wheel order
             for k in range(N):
-                pin.forwardKinematics(pm, pd, self.q[k])
-                for i, w in enumerate(self.wheels):
-                    oMi = pd.oMi[w.joint_id]
-                    W_p_O[k, i] = oMi.rotation @ w.J_p_O + oMi.translation
-                    axle[k, i] = oMi.rotation @ w.J_axis
+                p_O, a = self.model.wheel_centres(self.q[k], pd)
+                W_p_O[k], axle[k] = p_O[order], a[order]
             r = np.array([w.radius for w in self.wheels])
             if has_frame:
                 self.W_R_C = np.asarray(tr["wheel_frame"], float)

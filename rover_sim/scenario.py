@@ -691,25 +691,12 @@ def build_model(scn: Scenario):
 
 def _wheel_centres(model) -> np.ndarray:
     """Wheel centres in the base frame at the neutral configuration (for left/right groups)."""
-    import pinocchio as pin
-
-    data = model.pin_model.createData()
-    q = model.neutral()
-    pin.forwardKinematics(model.pin_model, data, q)
-    out = []
-    for w in model.wheels:
-        oMi = data.oMi[w.joint_id]
-        out.append(oMi.translation + oMi.rotation @ w.J_p_O)
-    return np.array(out)
+    return model.wheel_centres(model.neutral())[0]
 
 
 def _forward_spin(model) -> np.ndarray:
     """+1 where a positive spin rolls the wheel towards the base's +x, −1 where it rolls back."""
-    import pinocchio as pin
-
-    data = model.pin_model.createData()
-    pin.forwardKinematics(model.pin_model, data, model.neutral())
-    axles = [data.oMi[w.joint_id].rotation @ w.J_axis for w in model.wheels]
+    axles = model.wheel_centres(model.neutral())[1]
     return np.array([1.0 if np.cross(a, [0.0, 0.0, 1.0])[0] >= 0.0 else -1.0 for a in axles])
 
 
@@ -850,13 +837,8 @@ def _initial_state(scn: Scenario, model, terrain, rig) -> tuple[np.ndarray, np.n
 
 def _rim_gap(model, terrain, q, i: int) -> float:
     """Height of wheel i's lowest rim point above the surface (fixed-base rig, vertical axle)."""
-    import pinocchio as pin
-
-    data = model.pin_model.createData()
-    pin.forwardKinematics(model.pin_model, data, q)
+    p = model.wheel_centres(q)[0][i]
     w = model.wheels[i]
-    oMi = data.oMi[w.joint_id]
-    p = oMi.translation + oMi.rotation @ w.J_p_O
     return float(p[2] - w.radius - terrain.height(np.array([p[0]]), np.array([p[1]]))[0])
 
 

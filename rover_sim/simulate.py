@@ -49,12 +49,8 @@ def place_on_terrain(model: RoverModel, terrain: Terrain, x: float = 0.0, y: flo
     R = np.stack([ex, ey, n], axis=1)
     q[3:7] = pin.Quaternion(R).coeffs()
     q[0:3] = [x, y, 0.0]
-    data = model.pin_model.createData()
-    pin.forwardKinematics(model.pin_model, data, q)
     lowest = np.inf
-    for w in model.wheels:
-        oMi = data.oMi[w.joint_id]
-        p_O = oMi.translation + oMi.rotation @ w.J_p_O
+    for w, p_O in zip(model.wheels, model.wheel_centres(q)[0]):
         n_w = terrain.normal(np.array([p_O[0]]), np.array([p_O[1]]))[0]
         gap = (p_O - w.radius * n_w)[2] - float(terrain.height(np.array([p_O[0]]), np.array([p_O[1]]))[0])
         lowest = min(lowest, gap)
