@@ -671,18 +671,6 @@ class Simulator:
             active[nJ:] = law_rows.ravel()[cand]
         return dv, mu, mu_w.reshape(nw, 6)
 
-    def _solve(self, M_t, r1, A_hat, b_hat, v):
-        """Plain Schur-complement KKT solve (reference; the step uses :meth:`_kkt`)."""
-        nA = A_hat.shape[0]
-        if nA == 0:
-            return np.linalg.solve(M_t, r1), np.zeros(0)
-        X = np.linalg.solve(M_t, np.concatenate([r1[:, None], A_hat.T], axis=1))
-        Xr, XA = X[:, 0], X[:, 1:]
-        S = A_hat @ XA
-        S[np.diag_indices(nA)] += self._eps(S)
-        mu = np.linalg.solve(S, b_hat - A_hat @ (v + Xr))
-        return Xr + XA @ mu, mu
-
     def check(self, k: int, t: float, q: np.ndarray, v: np.ndarray,
               v_abs_max: float | None = None) -> None:
         """Raise :class:`SimulationDiverged` if (q, v) is not finite or a velocity exceeds

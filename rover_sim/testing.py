@@ -48,11 +48,12 @@ channel                tolerance        why
 ``joint_effort``       1e-3 N·m or N    actuator efforts (optional channel)
 =====================  ===============  =====================================================
 
-Both sides of the margin were measured on the goldens: a relative change of 1e-10 in k_φ (a
-stand-in for round-off, which is ~1e-16 per operation) moves the traces by at most 3e-12 m of
-sinkage and 4e-7 N of force, ≥ 2000 times inside the tolerances; a 1 % change of k_φ moves them by
-≥ 1.6e-4 m and ≥ 0.7 N, ≥ 100 times outside.  Anything between the two is a change someone should
-look at.
+Both sides of the margin were measured on the goldens (re-measured on the compiled path): a
+relative change of 1e-10 in k_φ (a stand-in for round-off, which is ~1e-16 per operation) moves the
+traces by at most 7e-12 m of sinkage, ≥ 400 times inside the tolerances; a 1 % change of k_φ moves
+the forces by ≥ 0.65 N, ≥ 900 times outside (``tests/test_golden.py`` asserts the first ≥ 100×
+inside and that the second fails).
+Anything between the two is a change someone should look at.
 
 Comparison rules
 ----------------
