@@ -616,6 +616,11 @@ def plots(res: dict[str, Any], out_dir: str) -> list[str]:
     plt = _plt()
     names = []
 
+    def emit(fig, name: str) -> None:
+        _save(fig, os.path.join(out_dir, name))
+        plt.close(fig)
+        names.append(name)
+
     # 1 Bekker closed forms
     rows = res["bekker"]["rows"]
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.2), constrained_layout=True)
@@ -640,9 +645,7 @@ def plots(res: dict[str, Any], out_dir: str) -> list[str]:
     ax[1].set_ylabel("resistance [N]")
     ax[1].legend(fontsize=8)
     ax[1].set_title("compaction resistance")
-    _save(fig, os.path.join(out_dir, "bekker_closed_form.png"))
-    plt.close(fig)
-    names.append("bekker_closed_form.png")
+    emit(fig, "bekker_closed_form.png")
 
     # 2 Wong & Reece
     wr = res["wong_reece"]
@@ -662,9 +665,7 @@ def plots(res: dict[str, Any], out_dir: str) -> list[str]:
             a.grid(alpha=0.3)
     ax[0].legend(fontsize=8)
     fig.suptitle("Wong & Reece (1967) Table 1 conditions: model only (no public measured values)")
-    _save(fig, os.path.join(out_dir, "wong_reece_1967.png"))
-    plt.close(fig)
-    names.append("wong_reece_1967.png")
+    emit(fig, "wong_reece_1967.png")
 
     # 3 seed 000
     sd = res["seed000"]
@@ -682,9 +683,7 @@ def plots(res: dict[str, Any], out_dir: str) -> list[str]:
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=8)
     fig.suptitle("seed 000 comparison soil (c 234 Pa, φ 30°, k_φ 4.1e5, n 0.8, K 13 mm), D 0.30 m, b 0.10 m, W 164.8 N")
-    _save(fig, os.path.join(out_dir, "seed000.png"))
-    plt.close(fig)
-    names.append("seed000.png")
+    emit(fig, "seed000.png")
 
     # 4 Ishigami
     ish = res["ishigami"]
@@ -717,9 +716,7 @@ def plots(res: dict[str, Any], out_dir: str) -> list[str]:
     ax[2].grid(alpha=0.3)
     ax[2].set_title(f"s = {ISH_DYN_SLIP}")
     fig.suptitle("Ishigami et al. (2007): Toyoura sand, r 0.09 m, b 0.11 m, W 64.68 N (model only)")
-    _save(fig, os.path.join(out_dir, "ishigami_2007.png"))
-    plt.close(fig)
-    names.append("ishigami_2007.png")
+    emit(fig, "ishigami_2007.png")
 
     # 5 CMU
     for wheel in ("smooth", "grouser"):
@@ -758,9 +755,7 @@ def plots(res: dict[str, Any], out_dir: str) -> list[str]:
         f = c["fit"]
         fig.suptitle(f"CMU single wheel, {wheel}: fitted k_φ = {f['k_phi']:.3g} N/m³, φ = {f['phi_deg']:.1f}°, "
                      f"K = {f['K_m'] * 1e3:.1f} mm (n = 1, c = 0); coulomb μ = {f['coulomb_mu']:.3f}")
-        _save(fig, os.path.join(out_dir, f"cmu_{wheel}.png"))
-        plt.close(fig)
-        names.append(f"cmu_{wheel}.png")
+        emit(fig, f"cmu_{wheel}.png")
     return names
 
 
