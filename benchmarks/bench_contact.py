@@ -3,14 +3,21 @@
     python benchmarks/bench_contact.py [--rover rocker_bogie] [--repeats 300] [--number 200]
 
 Prints the machine, then for the rover on Flat and Slope terrain the microseconds per
-``WheelContact.compute`` (all contact quantities of every wheel, the returned ``ContactState``
-included): the compiled kernel with q (placements from its own forward kinematics), the compiled
-kernel without q (placements read from ``data.oMi``), and the NumPy reference; then Pinocchio's
-``crba``, ``nonLinearEffects``, their sum and ``computeAllTerms`` at the same state, and the ratio
-of the compiled ``compute`` to crba + nle.  Each figure is over ``--repeats`` runs of ``--number``
+``WheelContact.compute`` (all contact quantities of every wheel): the compiled kernel with q into a
+``ContactData`` made once (``out=cd``, the run loop's call: placements from its own forward
+kinematics, every field written in place), the same returning a new ``ContactState`` (14 new
+arrays), the compiled kernel without q (placements read from ``data.oMi``), and the NumPy
+reference; then Pinocchio's ``crba``, ``nonLinearEffects``, both in one call site and
+``computeAllTerms`` at the same state.  Each figure is over ``--repeats`` runs of ``--number``
 calls: median and min of the per-call wall time, and min of the per-call thread CPU time (less
-sensitive to other processes on the machine).  Last, the first call of the compiled path in a new
-process, with Numba's cache empty (compilation) and with it filled (loading the machine code).
+sensitive to other processes on the machine).  The ratio column divides by crba + nle, the sum
+of the two calls timed separately (the smaller reference: the pair in one lambda adds a tuple).
+
+Then the target ratio in ``--rounds`` alternating rounds (this VM's speed drifts by tens of
+per cent within minutes): each round times ``compute(..., out=cd)``, ``crba`` and
+``nonLinearEffects`` back to back, and the ratio is of that round's figures; median and worst.
+Last, the first call of the compiled path in a new process, with Numba's cache empty
+(compilation) and with it filled (loading the machine code).
 
 Issue 3's target: all contact quantities of the six rocker–bogie wheels well under the cost of
 one crba + nonLinearEffects call.
@@ -74,6 +81,27 @@ def timed(f, repeats: int, number: int) -> tuple[float, float, float]:
     return statistics.median(wall), min(wall), min(cpu)
 
 
+def alternating(wc, cd, data, q, v, pm, pd, rounds: int, number: int) -> list[float]:
+    """Per round, the best of 20 runs of ``number`` calls of each of compute(out=cd), crba and
+    nonLinearEffects, timed back to back; returns compute ÷ (crba + nle) of every round."""
+    calls = (lambda: wc.compute(data, v, q, cd), lambda: pin.crba(pm, pd, q),
+             lambda: pin.nonLinearEffects(pm, pd, q, v))
+    ratios = []
+    for _ in range(rounds):
+        best = []
+        for f in calls:
+            runs = []
+            for _ in range(20):
+                t0 = time.perf_counter()
+                for _ in range(number):
+                    f()
+                runs.append(time.perf_counter() - t0)
+            best.append(min(runs))
+        ratios.append(best[0] / (best[1] + best[2]))
+    data.compute(q, v)  # crba/nle leave data.J as it was; this keeps the state explicit
+    return ratios
+
+
 def first_call(urdf: str, cache_dir: str) -> tuple[float, float]:
     """(first compute calls, imports + model) in seconds, in a new process using ``cache_dir``."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
@@ -94,7 +122,7 @@ def driving_state(model, terrain, rng):
 def row(label: str, t: tuple[float, float, float], ref: float | None = None) -> str:
     """One table line in µs; the ratio is of medians, to ``ref`` (s)."""
     med, lo, cpu = (x * 1e6 for x in t)
-    ratio = f"{t[0] / ref:8.2f}" if ref else " " * 8
+    ratio = f"{t[0] / ref:10.2f}" if ref else " " * 10
     return f"   {label:44s} {med:9.2f} {lo:8.2f} {cpu:8.2f} {ratio}"
 
 
@@ -103,6 +131,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rover", default="rocker_bogie", help="URDF stem in models/urdf")
     ap.add_argument("--repeats", type=int, default=300, help="timed runs per figure")
     ap.add_argument("--number", type=int, default=200, help="calls per timed run")
+    ap.add_argument("--rounds", type=int, default=15, help="alternating rounds for the ratio")
     ap.add_argument("--no-compile", action="store_true", help="skip the first-call measurements")
     args = ap.parse_args(argv)
     print(machine_block())
@@ -114,12 +143,13 @@ def main(argv=None) -> int:
     print(f"\nrover {args.rover}: nv {model.nv}, {pm.njoints - 1} joints, {model.nw} wheels; "
           f"Numba {'enabled' if _jit.ENABLED else 'DISABLED (ROVER_SIM_JIT=0): compiled rows are the NumPy path'}; "
           f"{args.repeats} runs × {args.number} calls")
-    head = f"   {'':44s} {'median µs':>9s} {'min µs':>8s} {'CPU µs':>8s} {'÷ crba+nle':>8s}"
+    head = f"   {'':44s} {'median µs':>9s} {'min µs':>8s} {'CPU µs':>8s} {'÷ crba+nle':>10s}"
     for tname, terrain in TERRAINS.items():
         q, v = driving_state(model, terrain, rng)
         data.compute(q, v)
         wc = WheelContact(model, terrain)
-        cs = wc.compute(data, v, q)
+        cd = wc.create_data()
+        cs = wc.compute(data, v, q, out=cd)
         pd = data.pin_data
         crba = timed(lambda: pin.crba(pm, pd, q), args.repeats, args.number)
         nle = timed(lambda: pin.nonLinearEffects(pm, pd, q, v), args.repeats, args.number)
@@ -127,21 +157,29 @@ def main(argv=None) -> int:
                      args.repeats, args.number)
         cat = timed(lambda: pin.computeAllTerms(pm, pd, q, v), args.repeats, args.number)
         data.compute(q, v)  # the contact calls read data.J of this state
-        ref = both[0]
+        ref = crba[0] + nle[0]
         print(f"\nterrain {tname} ({type(terrain).__name__}), {int(cs.in_contact.sum())} of "
               f"{model.nw} wheels in contact")
         print(head)
-        print(row("WheelContact.compute(data, v, q) compiled", timed(
+        print(row("compute(data, v, q, out=cd) compiled", timed(
+            lambda: wc.compute(data, v, q, cd), args.repeats, args.number), ref))
+        print(row("compute(data, v, q) compiled, new arrays", timed(
             lambda: wc.compute(data, v, q), args.repeats, args.number), ref))
-        print(row("WheelContact.compute(data, v) compiled, oMi", timed(
-            lambda: wc.compute(data, v), args.repeats, args.number), ref))
-        print(row("WheelContact._compute_numpy (NumPy reference)", timed(
+        print(row("compute(data, v, out=cd) compiled, oMi", timed(
+            lambda: wc.compute(data, v, None, cd), args.repeats, args.number), ref))
+        print(row("_compute_numpy (NumPy reference)", timed(
             lambda: wc._compute_numpy(data, v), max(10, args.repeats // 10), args.number), ref))
         print(row("pin.crba", crba, ref))
         print(row("pin.nonLinearEffects", nle, ref))
-        print(row("pin.crba + pin.nonLinearEffects", both, ref))
+        print(f"   {'pin.crba + pin.nonLinearEffects (sum)':44s} {ref * 1e6:9.2f}")
+        print(row("pin.crba, pin.nonLinearEffects in one lambda", both, ref))
         print(row("pin.computeAllTerms", cat, ref))
-    print("\n   target (issue 3): compute(data, v, q) well under crba + nle (ratio < 1; aim ≤ 2 µs)")
+        if tname == "flat":
+            ratios = alternating(wc, cd, data, q, v, pm, pd, args.rounds, args.number)
+    print(f"\n   flat, {args.rounds} alternating rounds of {args.number} calls × 20: "
+          f"compute(data, v, q, out=cd) ÷ (crba + nle) median {statistics.median(ratios):.2f}, "
+          f"worst {max(ratios):.2f}")
+    print("   target (issue 3): compute(data, v, q, out=cd) well under crba + nle")
     if _jit.ENABLED and not args.no_compile:
         with tempfile.TemporaryDirectory() as cache:
             cold, imp = first_call(urdf, cache)

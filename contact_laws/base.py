@@ -41,7 +41,10 @@ How to add a contact law
     computes only those rows.
 4.  If the law has state, implement :meth:`ContactLaw.advance`, which receives the contact
     velocity ``u_next`` and the wrench actually applied over the step and returns the new state.
-    Never mutate the ``problem``, the old state or any input array: return new arrays.
+    Never mutate the ``problem``, the old state or any input array: return new arrays.  Nor keep
+    a ``problem`` array in the state as it is: the integrator refills the same arrays (its
+    contact workspace) every step, so they hold for ``evaluate`` and ``advance`` of one step only
+    (copy what must last longer).
     Optional: a method ``steady_state(r, b, W, slips, gravity=9.81)`` returning a mapping of
     columns (``slip, sinkage_m, drawbar_pull_N, torque_Nm, normal_load_N``, optional
     ``converged``) is the law's single-wheel steady-state solver; ``rover-sim wheel`` uses it
@@ -120,7 +123,10 @@ def delassus_rows(W: np.ndarray, rows: tuple[int, ...] | None) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ContactProblem:
-    """Everything a law may use in one step; all arrays are per wheel (leading axis nw)."""
+    """Everything a law may use in one step; all arrays are per wheel (leading axis nw).
+
+    The arrays are valid for this step's ``evaluate`` and ``advance``: the next step overwrites
+    them (checklist item 4)."""
 
     h: float                  # s, step size
     t: float                  # s, time at the start of the step

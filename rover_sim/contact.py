@@ -27,6 +27,7 @@ tests/test_contact_jit.py).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -47,8 +48,7 @@ from .terrain import Terrain
 class ContactState:
     """Per-wheel contact quantities at one (q, v).
 
-    The compiled path builds it with positional arguments: keep the field order in step with
-    ``WheelContact.compute``."""
+    :func:`_data_from_raw` builds it with positional arguments: keep the field order in step."""
 
     W_p_O: np.ndarray      # (nw, 3) wheel centres, world, m
     W_p_C: np.ndarray      # (nw, 3) contact-frame origins, world, m
@@ -64,6 +64,55 @@ class ContactState:
     v_z: np.ndarray        # (nw,) along n
     slip: np.ndarray       # (nw,)
     slip_angle: np.ndarray  # (nw,) rad
+
+    def copy(self) -> ContactState:
+        """A :class:`ContactState` with arrays of its own (to keep values past the next
+        ``compute`` into a :class:`ContactData`)."""
+        return ContactState(*(getattr(self, f).copy() for f in FIELDS))
+
+
+FIELDS = tuple(f.name for f in dataclasses.fields(ContactState))
+
+
+class ContactData(ContactState):
+    """A :class:`ContactState` whose fields are views of one buffer, filled in place by
+    ``WheelContact.compute(data, v, q, out=cd)`` (Pinocchio's ``Data``: made once with
+    :meth:`WheelContact.create_data`, overwritten by every ``compute`` into it).
+
+    The views are made once, not per step: creating the 14 NumPy arrays of a
+    :class:`ContactState` costs more (≈ 2 µs) than computing their contents.  Copy what must
+    outlive the next ``compute`` (:meth:`ContactState.copy`).  Pickling and ``copy.deepcopy``
+    keep the fields views of the (copied) buffer."""
+
+    _raw = None      # uint8 buffer: the float fields (layout above _fill), then in_contact
+    _dims = (0, 0)   # (nw, nv)
+
+    def __reduce__(self):
+        return _data_from_raw, (self._raw.copy(), *self._dims)
+
+
+def _n_floats(nw: int, nv: int) -> int:
+    """Float64 entries of a :class:`ContactData` buffer: A_w, u_c, W_R_C, W_p_O, W_p_C, 8 scalars."""
+    return nw * (6 * nv + 6 + 9 + 3 + 3 + len(_SCALARS))
+
+
+def _data_from_raw(raw: np.ndarray, nw: int, nv: int) -> ContactData:
+    """The :class:`ContactData` whose fields are views of ``raw`` (layout above :func:`_fill`)."""
+    n = _n_floats(nw, nv)
+    out = raw[:8 * n].view(np.float64)
+    o_u = 6 * nw * nv
+    o_R = o_u + 6 * nw
+    o_O = o_R + 9 * nw
+    o_C = o_O + 3 * nw
+    o_S = o_C + 3 * nw
+    sc = out[o_S:].reshape(len(_SCALARS), nw)
+    depth, z, omega, v_x, v_y, v_z, slip, slip_angle = sc  # the order of _SCALARS
+    cd = ContactData(out[o_O:o_C].reshape(nw, 3), out[o_C:o_S].reshape(nw, 3),
+                     out[o_R:o_O].reshape(nw, 3, 3), depth, z,
+                     raw[8 * n:8 * n + nw].view(np.bool_), out[:o_u].reshape(6 * nw, nv),
+                     out[o_u:o_R].reshape(nw, 6), omega, v_x, v_y, v_z, slip, slip_angle)
+    cd._raw, cd._dims = raw, (nw, nv)
+    return cd
 
 
 def _skew(p: np.ndarray) -> np.ndarray:
@@ -95,8 +144,10 @@ class WheelContact:
     of a terrain whose normal is constant: :class:`~rover_sim.terrain.Flat`,
     :class:`~rover_sim.terrain.Slope`, and the compiled path's tables).  The NumPy path is a
     fixed, short sequence of NumPy calls on (nw, ·) arrays (≈ 50 µs for six wheels); the compiled
-    path is one kernel call with q on a plane (≈ 5 µs, of which ≈ 2 µs is making the 14 arrays of
-    the :class:`ContactState`), and reads ``data.oMi`` (+ ≈ 5 µs) without q.
+    path is one kernel call with q on a plane, into a :class:`ContactData` made once (≈ 2 µs for
+    the rocker–bogie's six wheels, benchmarks/bench_contact.py; making the 14 arrays of a new
+    :class:`ContactState` would cost as much again, hence ``out``), and reads ``data.oMi``
+    (+ ≈ 5 µs) without q.
     """
 
     def __init__(self, model: RoverModel, terrain: Terrain):
@@ -136,6 +187,7 @@ class WheelContact:
             H0 = terrain.height(np.zeros(nw), np.zeros(nw))
             H0.flags.writeable = False
             self._H_const = H0
+        self._nbytes = 8 * _n_floats(nw, nv) + nw  # a ContactData's buffer
         self._compiled = False
         if _jit.ENABLED and nw:
             self._prepare_compiled(terrain)
@@ -180,11 +232,6 @@ class WheelContact:
         self._ti, self._tf, self._slot = ti, tf, slot
         self._fk_plane = self._plane and self._chain is not None
         self._pd = self._Jw = None
-        sizes = [6 * nw * nv, 6 * nw, 9 * nw, 3 * nw, 3 * nw] + [nw] * len(_SCALARS)
-        ends = np.cumsum(sizes)
-        slices = tuple(slice(int(e - n), int(e)) for n, e in zip(sizes, ends))
-        shapes = ((6 * nw, nv), (nw, 6), (nw, 3, 3), (nw, 3))
-        self._layout = (int(ends[-1]), nw, ti, tf) + slices + shapes
         self._compiled = True
 
     def _homogeneous(self, data: RoverData) -> np.ndarray:
@@ -213,38 +260,49 @@ class WheelContact:
         J_O[:, 3:] = Jw[3:] * self._support[:, None, :]
         return W_p_O, axle, J_O
 
-    def compute(self, data: RoverData, v: np.ndarray, q: np.ndarray | None = None) -> ContactState:
+    def create_data(self) -> ContactData:
+        """A new :class:`ContactData` for :meth:`compute`'s ``out`` (contents undefined)."""
+        nw, nv = len(self._ids), self.model.nv
+        return _data_from_raw(np.empty(8 * _n_floats(nw, nv) + nw, np.uint8), nw, nv)
+
+    def compute(self, data: RoverData, v: np.ndarray, q: np.ndarray | None = None,
+                out: ContactData | None = None) -> ContactState:
         """The contact quantities at the (q, v) of the last ``data.compute(q, v)``.
 
         ``q``, optional, is that same configuration: the compiled path then computes the wheel
         placements from it (:mod:`rover_sim._fk`) instead of reading ``data.oMi`` (≈ 4 µs of
         Python objects); a q that does not match ``data`` (checked on the wheel joints' columns of
-        ``data.J``) raises ``ValueError``.  The NumPy path ignores it.  Every call returns new
-        arrays (a caller may keep a :class:`ContactState`)."""
+        ``data.J``) raises ``ValueError``.  The NumPy path ignores it.
+
+        ``out``, optional, a :class:`ContactData` of this ``WheelContact``
+        (:meth:`create_data`), is filled in place and returned: no array is made (the run loop's
+        way).  Without it every call returns new arrays (a caller may keep the result)."""
+        if out is None:
+            if not self._compiled:
+                return self._compute_numpy(data, v)
+            out = self.create_data()
+        raw = getattr(out, "_raw", None)
+        if raw is None or raw.shape[0] != self._nbytes:
+            raise ValueError("WheelContact.compute: out is not a ContactData of this WheelContact "
+                             "(make it with create_data())")
         if not self._compiled:
-            return self._compute_numpy(data, v)
+            ref = self._compute_numpy(data, v)
+            for f in FIELDS:
+                getattr(out, f)[...] = getattr(ref, f)
+            return out
         pd = data.pin_data
         if pd is not self._pd:  # data.J is a view of Pinocchio's storage, fixed for one Data
             self._pd, self._Jw = pd, pd.J
-        # everything this needs in one attribute: each Python lookup costs ~25 ns
-        (n_out, nw, ti, tf, sA, su, sR, sO, sC, s0, s1, s2, s3, s4, s5, s6, s7,
-         shA, shu, shR, shp) = self._layout
-        out = _empty(n_out)
-        inc = _empty(nw, _bool)
         if q is not None and self._fk_plane:
-            err = _contact_q_plane(q, v, self._Jw, ti, tf, out, inc)
+            err = _contact_q_plane(q, v, self._Jw, self._ti, self._tf, raw)
         else:
-            err = self._compute_placed(data, v, q, out, inc)
+            err = self._compute_placed(data, v, q, raw)
         if err > _Q_TOL:
             raise ValueError(f"WheelContact.compute: q is not the configuration of the last "
                              f"data.compute(q, v) (wheel joint columns of data.J off by {err:.1e})")
-        # the fields as views of the kernel's buffer (layout above _fill), positional arguments
-        # in the order of the fields (half the cost of keywords)
-        return ContactState(out[sO].reshape(shp), out[sC].reshape(shp), out[sR].reshape(shR),
-                            out[s0], out[s1], inc, out[sA].reshape(shA), out[su].reshape(shu),
-                            out[s2], out[s3], out[s4], out[s5], out[s6], out[s7])
+        return out
 
-    def _compute_placed(self, data: RoverData, v: np.ndarray, q, out, inc) -> float:
+    def _compute_placed(self, data: RoverData, v: np.ndarray, q, raw) -> float:
         """Compiled geometry from placements given to the kernel: from ``_fk`` with q and a
         compiled chain, from ``data.oMi`` otherwise; the terrain asked in Python unless a plane."""
         by_slot = q is not None and self._chain is not None
@@ -258,7 +316,7 @@ class WheelContact:
             n_w = np.ascontiguousarray(self.terrain.normal(x, y), dtype=float)
             H_w = np.ascontiguousarray(self.terrain.height(x, y), dtype=float)
         return _contact_placed(M, by_slot, n_w, H_w, self._plane, v, self._Jw, self._ti,
-                               self._tf, out, inc)
+                               self._tf, raw)
 
     def _compute_numpy(self, data: RoverData, v: np.ndarray) -> ContactState:
         """The vectorised NumPy reference (and the path without Numba)."""
@@ -321,11 +379,11 @@ def _slip_angle(v_t: np.ndarray, v_l: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------------------ compiled path
 # The compiled path computes what _compute_numpy computes, one wheel at a time in plain loops,
-# into one new flat buffer per call: A_w (6 nw × nv), u_c (nw × 6), W_R_C (nw × 3 × 3), W_p_O,
-# W_p_C (nw × 3), then the per-wheel scalars in the order of _SCALARS; in_contact is a separate
-# bool array.  WheelContact._state returns the fields as views of that buffer.
+# into the uint8 buffer of a ContactData: float64 A_w (6 nw × nv), u_c (nw × 6), W_R_C (nw × 3 × 3),
+# W_p_O, W_p_C (nw × 3), then the per-wheel scalars in the order of _SCALARS; then in_contact,
+# nw bools.  The ContactData's fields are views of that buffer (_data_from_raw), made once.
 #
-# Constants travel in two tables (every argument of a compiled call costs ~0.06 µs to dispatch):
+# Constants travel in two tables (every argument of a compiled call costs ~0.05 µs to dispatch):
 # ``ti`` int64: row 0 = (nc, nw), rows 1 … nc the chain of rover_sim._fk (columns K_*), then one
 # row per wheel (columns WI_*); ``tf`` float64: rows 0 … nc − 1 the chain (columns F_*), then one
 # row per wheel (columns WF_*), then the plane (columns WP_*).
@@ -342,7 +400,6 @@ WP_N0, WP_Z0, WP_GX, WP_GY = 0, 3, 4, 5
 _Q_TOL = 1e-9
 _NO_N = np.zeros((0, 3))
 _NO_H = np.zeros(0)
-_empty, _bool = np.empty, np.bool_
 
 
 @njit
@@ -478,16 +535,26 @@ def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
 
 
 @njit
-def _contact_q_plane(q, v, J, ti, tf, out, inc):
+def _buffers(raw, nw, nv):
+    """The float and bool parts of a :class:`ContactData` buffer (one argument to dispatch
+    instead of two)."""
+    n = nw * (6 * nv + 29)  # _n_floats
+    return raw[:8 * n].view(np.float64), raw[8 * n:8 * n + nw].view(np.bool_)
+
+
+@njit
+def _contact_q_plane(q, v, J, ti, tf, raw):
     """Forward kinematics from q (:func:`rover_sim._fk.fk_placements`) and :func:`_fill` on a
-    plane, in one call."""
+    plane, into a :class:`ContactData` buffer, in one call."""
     nc = ti[0, 0]
     M = np.empty((nc, 3, 4))
     fk_placements(q, ti[1:1 + nc, :N_INT], tf[:nc, :N_FLOAT], M)
+    out, inc = _buffers(raw, ti[0, 1], J.shape[1])
     return _fill(M, True, np.empty((0, 3)), np.empty(0), True, ti, tf, v, J, out, inc)
 
 
 @njit
-def _contact_placed(M, by_slot, n_w, H_w, plane, v, J, ti, tf, out, inc):
+def _contact_placed(M, by_slot, n_w, H_w, plane, v, J, ti, tf, raw):
     """:func:`_fill` from placements computed outside (``data.oMi`` or the FK kernel)."""
+    out, inc = _buffers(raw, ti[0, 1], J.shape[1])
     return _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc)

@@ -120,7 +120,7 @@ class StepResult:
     q: np.ndarray
     v: np.ndarray
     state: Any
-    contact: ContactState
+    contact: ContactState        # the simulator's ContactData: the next step overwrites it (.copy())
     lam_applied: np.ndarray      # (nw, 6) wrench on the wheels at C over the step
     tau: np.ndarray              # (nv,) actuator efforts applied (servo and torque commands)
     row_names: list[str]         # names of the joint rows
@@ -298,7 +298,12 @@ class _CompiledDynamics:
 
 
 class Simulator:
-    """Steps a rover with a contact law on a terrain.  Constant after construction."""
+    """Steps a rover with a contact law on a terrain.
+
+    Constant after construction but for its workspaces (Pinocchio's ``data`` and the contact's
+    :class:`~rover_sim.contact.ContactData`), which every :meth:`step` overwrites: the arrays of
+    a :class:`StepResult`'s ``contact`` (and of the law's ``ContactProblem``) hold until the next
+    step."""
 
     def __init__(self, model: RoverModel, terrain: Terrain, law: ContactLaw,
                  commands: Sequence[JointCommand] = (), h: float = 1e-3, gravity: float = 9.81,
@@ -311,6 +316,7 @@ class Simulator:
         model.set_gravity(gravity)
         self.data: RoverData = model.create_data()
         self.contact = WheelContact(model, terrain)
+        self._cd = self.contact.create_data()  # the contact workspace every step fills
         self.commands = tuple(commands)
         for cmd in self.commands:
             if cmd.kind not in KINDS:
@@ -502,7 +508,7 @@ class Simulator:
         h = self.h
         M_t, c = self.data.compute(q, v)
         clock.lap("dynamics")
-        cs = self.contact.compute(self.data, v, q)
+        cs = self.contact.compute(self.data, v, q, self._cd)
         clock.lap("contact")
         f, D, A_J, b_J = self._actuation(t, q, v)
         M_t.flat[::M_t.shape[0] + 1] += h * D
@@ -541,7 +547,7 @@ class Simulator:
         pin.nonLinearEffects(pm, pd, q, v)                     # c(q, v)
         M, c = pd.M, pd.nle                                    # views: read before the next call
         clock.lap("dynamics")
-        cs = self.contact.compute(self.data, v, q)
+        cs = self.contact.compute(self.data, v, q, self._cd)
         clock.lap("contact")
         f, D, A_J, b_J = self._actuation_compiled(t, q, v)
         dyn = _CompiledDynamics(M, c, f, D, h, cs.A_w, A_J, b_J, v) if self.law.needs_dynamics else None

@@ -790,7 +790,11 @@ class LawRecorder:
             dyn = problem.dyn
             if dyn is not None:
                 dyn = FrozenDynamics(dyn.delassus().copy(), dyn.u_free().copy())
-            self._cur = (dataclasses.replace(problem, dyn=dyn), state)
+            # the problem's arrays are the simulator's contact workspace, which the next step
+            # overwrites: the record keeps copies
+            arrays = {f.name: np.array(getattr(problem, f.name)) for f in dataclasses.fields(problem)
+                      if isinstance(getattr(problem, f.name), np.ndarray)}
+            self._cur = (dataclasses.replace(problem, dyn=dyn, **arrays), state)
         return out
 
     def advance(self, problem, state, u_next, lam_applied):

@@ -318,3 +318,131 @@ def test_numpy_path_without_numba(rovers, monkeypatch):
     cs, ref = wc.compute(data, v, q), wc._compute_numpy(data, v)
     for name in FIELDS:
         assert np.array_equal(getattr(cs, name), getattr(ref, name)), name
+
+
+# ------------------------------------------------------------- ContactData: the in-place workspace
+def _contact(rovers, monkeypatch, compiled: bool, name="rocker_bogie", terrain="slope"):
+    """A WheelContact on the compiled path or (``_jit.ENABLED`` off) the NumPy path."""
+    if compiled and not _jit.ENABLED:
+        pytest.skip("Numba disabled (ROVER_SIM_JIT=0)")
+    if not compiled:
+        monkeypatch.setattr(contact_mod._jit, "ENABLED", False)
+    model = rovers[name]
+    wc = WheelContact(model, terrains()[terrain])
+    assert wc._compiled == compiled
+    return model, wc
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+@pytest.mark.parametrize("terrain_name", ["flat", "heightmap"])
+def test_compute_into_contact_data_equals_new_arrays(rovers, monkeypatch, compiled, terrain_name):
+    """``out=cd`` writes what a call without it returns, bit for bit, into the same arrays
+    (views of the one buffer) every call; the arrays are those of a ContactState."""
+    model, wc = _contact(rovers, monkeypatch, compiled, terrain=terrain_name)
+    data, cd = model.create_data(), wc.create_data()
+    ids = {name: id(getattr(cd, name)) for name in FIELDS}
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q, v = random_q(model, rng), rng.normal(size=model.nv)
+        q[2] -= rng.uniform(0.0, 0.6)
+        data.compute(q, v)
+        fresh = wc.compute(data, v, q)
+        assert wc.compute(data, v, q, out=cd) is cd
+        for name in FIELDS:
+            a, b = getattr(cd, name), getattr(fresh, name)
+            assert a.shape == b.shape and a.dtype == b.dtype, name
+            assert np.array_equal(a, b, equal_nan=a.dtype != bool), name
+            assert id(a) == ids[name] and np.shares_memory(a, cd._raw), name
+    assert cd.A_w.flags.c_contiguous and cd.u_c.flags.c_contiguous
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_contact_data_copy_outlives_the_next_compute(rovers, monkeypatch, compiled):
+    model, wc = _contact(rovers, monkeypatch, compiled)
+    data, cd = model.create_data(), wc.create_data()
+    rng = np.random.default_rng(6)
+    q1, v1 = random_q(model, rng), rng.normal(size=model.nv)
+    data.compute(q1, v1)
+    kept = wc.compute(data, v1, q1, out=cd).copy()
+    ref1 = wc.compute(data, v1, q1)
+    q2, v2 = random_q(model, rng), rng.normal(size=model.nv)
+    data.compute(q2, v2)
+    wc.compute(data, v2, q2, out=cd)
+    assert type(kept) is ContactState
+    for name in FIELDS:
+        assert np.array_equal(getattr(kept, name), getattr(ref1, name)), name
+        assert not np.shares_memory(getattr(kept, name), cd._raw), name
+    assert not np.array_equal(kept.A_w, cd.A_w)  # cd moved on to q2
+
+
+@needs_jit
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_contact_data_survives_pickle_and_deepcopy_as_views(rovers, how):
+    """A pickled simulator (sweep workers) must still fill the arrays its law reads."""
+    import copy
+    import pickle
+
+    model = rovers["rocker_bogie"]
+    wc = WheelContact(model, terrains()["flat"])
+    data, cd = model.create_data(), wc.create_data()
+    rng = np.random.default_rng(7)
+    q, v = random_q(model, rng), rng.normal(size=model.nv)
+    data.compute(q, v)
+    wc.compute(data, v, q, out=cd)
+    cd2 = pickle.loads(pickle.dumps(cd)) if how == "pickle" else copy.deepcopy(cd)
+    assert not np.shares_memory(cd2._raw, cd._raw)
+    for name in FIELDS:
+        assert np.array_equal(getattr(cd2, name), getattr(cd, name)), name
+        assert np.shares_memory(getattr(cd2, name), cd2._raw), name
+    q2, v2 = random_q(model, rng), rng.normal(size=model.nv)
+    data.compute(q2, v2)
+    ref = wc.compute(data, v2, q2)
+    wc.compute(data, v2, q2, out=cd2)
+    for name in FIELDS:
+        assert np.array_equal(getattr(cd2, name), getattr(ref, name)), name
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_out_that_is_not_this_contacts_data_is_refused(rovers, monkeypatch, compiled):
+    model, wc = _contact(rovers, monkeypatch, compiled)
+    other = WheelContact(rovers["four_wheel"], terrains()["flat"])
+    data = model.create_data()
+    q, v = model.neutral(), np.zeros(model.nv)
+    data.compute(q, v)
+    fresh = wc.compute(data, v, q)
+    for bad in (other.create_data(), fresh.copy(), dataclasses.replace(wc.create_data())):
+        with pytest.raises(ValueError, match="out is not a ContactData of this WheelContact"):
+            wc.compute(data, v, q, out=bad)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_simulator_fills_one_contact_data_and_the_recorder_keeps_copies(compiled):
+    """The run loop's contact is the simulator's workspace (the next step overwrites it); what
+    must outlive a step — LawRecorder's records — is copied."""
+    from rover_sim.scenario import build, load_scenario
+    from rover_sim.testing import record_law
+
+    from .conftest import SCENARIOS
+
+    if compiled and not _jit.ENABLED:
+        pytest.skip("Numba disabled (ROVER_SIM_JIT=0)")
+    sim, q0, v0 = build(load_scenario(SCENARIOS / "rocker_bogie_flat_sand.toml", law="bekker"))
+    sim.compiled = compiled
+    model, wc = sim.model, sim.contact
+    d_ref = model.create_data()
+
+    def fresh(q, v):
+        d_ref.compute(q, v)
+        return wc.compute(d_ref, v, q)
+
+    res1 = sim.step(q0, v0, 0.0, sim.initial_state())
+    kept = res1.contact.copy()
+    res2 = sim.step(res1.q, res1.v, sim.h, res1.state)
+    assert res2.contact is res1.contact is sim._cd
+    for name in FIELDS:
+        assert np.array_equal(getattr(kept, name), getattr(fresh(q0, v0), name)), name
+        assert np.array_equal(getattr(res2.contact, name), getattr(fresh(res1.q, res1.v), name)), name
+    records = record_law(sim, q0, v0, 0.05, every=10)
+    z = np.array([rec[0].z for rec in records])
+    assert len(records) == 5 and np.all(np.ptp(z, axis=0) > 1e-6)  # the rover settles: z moves
+    assert np.array_equal(z[0], fresh(q0, v0).z)
