@@ -16,7 +16,9 @@ of the two calls timed separately (the smaller reference: the pair in one lambda
 Then the target ratio in ``--rounds`` alternating rounds (this VM's speed drifts by tens of
 per cent within minutes): each round times ``compute(..., out=cd)``, ``crba`` and
 ``nonLinearEffects`` back to back, and the ratio is of that round's figures; median and worst.
-Last, the first call of the compiled path in a new process, with Numba's cache empty
+Then where the in-place call's time goes: the kernel's arithmetic (timed by a compiled loop that
+calls it 1000 times, so no dispatch), the forward kinematics alone the same way, and Numba's
+dispatch (a no-op kernel with the same six arguments).  Last, the first call of the compiled path in a new process, with Numba's cache empty
 (compilation) and with it filled (loading the machine code).
 
 Issue 3's target: all contact quantities of the six rocker–bogie wheels well under the cost of
@@ -102,6 +104,44 @@ def alternating(wc, cd, data, q, v, pm, pd, rounds: int, number: int) -> list[fl
     return ratios
 
 
+def breakdown(wc, cd, data, q, v, repeats: int) -> dict[str, float]:
+    """µs per call: the kernel's arithmetic, the forward kinematics alone, Numba's dispatch of
+    the kernel's six arguments, and the whole in-place ``compute``."""
+    from numba import njit
+
+    from rover_sim import contact as C
+    from rover_sim._fk import N_FLOAT, N_INT, fk_placements
+
+    @njit(cache=False)
+    def kernel_loop(q, v, J, ti, tf, raw):
+        s = 0.0
+        for _ in range(1000):
+            s += C._contact_q_plane(q, v, J, ti, tf, raw)
+        return s
+
+    @njit(cache=False)
+    def fk_loop(q, ti, tf):
+        nc = ti[0, 0]
+        s = 0.0
+        for _ in range(1000):
+            M = np.empty((nc, 3, 4))
+            fk_placements(q, ti[1:1 + nc, :N_INT], tf[:nc, :N_FLOAT], M)
+            s += M[0, 0, 0]
+        return s
+
+    @njit(cache=False)
+    def noop(q, v, J, ti, tf, raw):
+        return 0.0
+
+    J, ti, tf, raw = data.pin_data.J, wc._ti, wc._tf, cd._raw
+    loops = {"arithmetic": lambda: kernel_loop(q, v, J, ti, tf, raw),
+             "forward kinematics": lambda: fk_loop(q, ti, tf)}
+    out = {k: timed(f, repeats, 1)[1] * 1e3 for k, f in loops.items()}  # 1000 calls: s → µs
+    out["dispatch (no-op, 6 arguments)"] = timed(lambda: noop(q, v, J, ti, tf, raw), repeats, 2000)[1] * 1e6
+    out["compute(data, v, q, out=cd)"] = timed(lambda: wc.compute(data, v, q, cd), repeats, 2000)[1] * 1e6
+    return out
+
+
 def first_call(urdf: str, cache_dir: str) -> tuple[float, float]:
     """(first compute calls, imports + model) in seconds, in a new process using ``cache_dir``."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
@@ -176,10 +216,15 @@ def main(argv=None) -> int:
         print(row("pin.computeAllTerms", cat, ref))
         if tname == "flat":
             ratios = alternating(wc, cd, data, q, v, pm, pd, args.rounds, args.number)
+            parts = breakdown(wc, cd, data, q, v, max(20, args.repeats // 10)) if _jit.ENABLED else {}
     print(f"\n   flat, {args.rounds} alternating rounds of {args.number} calls × 20: "
           f"compute(data, v, q, out=cd) ÷ (crba + nle) median {statistics.median(ratios):.2f}, "
           f"worst {max(ratios):.2f}")
     print("   target (issue 3): compute(data, v, q, out=cd) well under crba + nle")
+    if parts:
+        print("\n   flat, where the in-place call goes (min µs per call):")
+        for k, x in parts.items():
+            print(f"     {k:44s} {x:7.2f}")
     if _jit.ENABLED and not args.no_compile:
         with tempfile.TemporaryDirectory() as cache:
             cold, imp = first_call(urdf, cache)
