@@ -60,8 +60,8 @@ How to add a contact law
 8.  Speed (optional): write it in NumPy first — that is the reference.  If a profile shows the
     law's small-array calls dominate, add a loop kernel decorated with
     :func:`contact_laws._jit.njit`, select it at call time with ``_jit.ENABLED`` (keep the NumPy
-    path for ``ROVER_SIM_JIT=0``), store numeric parameters as floats (an int compiles a second
-    version), check array shapes once (the kernel reads without bounds checks), and test it
+    path for ``ROVER_SIM_JIT=0``), store numeric parameters as floats (:func:`as_floats`: an int
+    compiles a second version) and counts as ints (:func:`check_int`), check array shapes once (the kernel reads without bounds checks), and test it
     against the NumPy path on random and edge-case problems (``tests/test_bekker_jit.py``).
 """
 from __future__ import annotations
@@ -241,6 +241,26 @@ def check_range(name: str, value: Any, lo: float | None = None, hi: float | None
         ub = "inf" if hi is None else f"{hi:g}"
         rng = ("(" if lo_open or lo is None else "[") + f"{lb}, {ub}" + (")" if hi_open or hi is None else "]")
         raise ParameterError(name, f"must be in {rng}, got {value!r}")
+
+
+def check_int(name: str, value: Any, lo: int, hi: int | None = None) -> int:
+    """Raise :class:`ParameterError` naming ``name`` unless ``value`` is an integer in
+    [lo, hi]; returns it as a Python ``int`` (``2.0`` or ``True`` is refused: a float count
+    would run in a compiled kernel and raise in NumPy's ``range``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo or \
+            (hi is not None and value > hi):
+        rng = f"[{lo}, {hi}]" if hi is not None else f"≥ {lo}"
+        raise ParameterError(name, f"must be an integer {'in ' if hi is not None else ''}{rng}, "
+                                   f"got {value!r}")
+    return int(value)
+
+
+def as_floats(law: Any, names) -> None:
+    """Store the named (validated) parameters of a frozen law as Python floats: an integer from
+    a scenario file (``k_n = 100000``) would otherwise make Numba compile a second version of
+    the kernel (checklist item 8)."""
+    for name in names:
+        object.__setattr__(law, name, float(getattr(law, name)))
 
 
 # ----------------------------------------------------------------------------------- registry

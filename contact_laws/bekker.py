@@ -92,8 +92,8 @@ import numpy as np
 from scipy import integrate, optimize, special
 
 from . import _jit
-from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_range, param,
-                   register)
+from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_int, check_range,
+                   param, register)
 from .kinematics import SLIP_EPS
 from .soil import Soil, require_soil
 
@@ -377,8 +377,7 @@ def wong_reece(z, s, r, b, soil: Soil, beta=0.0, n_quad: int = N_QUAD_DEFAULT,
 
 
 def _check_kernel_args(n_quad, rear_ratio):
-    if isinstance(n_quad, bool) or not isinstance(n_quad, (int, np.integer)) or not 2 <= n_quad <= 512:
-        raise ParameterError("n_quad", f"must be an integer in [2, 512], got {n_quad!r}")
+    check_int("n_quad", n_quad, 2, 512)
     check_range("rear_ratio", rear_ratio, 0.0, 1.0)
 
 
@@ -974,7 +973,8 @@ class BekkerLaw(ContactLaw):
     :func:`wong_reece` is evaluated at the predicted end-of-step sinkage ``z⁺ = max(z − h v_n, 0)``
     (v_n < 0 when sinking).  This is the linearly implicit (Baraff–Witkin) form: the force the
     step applies, ``λ_w + G Δu_c``, is then the force at the end-of-step sinkage to first order,
-    and ``G`` below is the exact derivative of what is returned.  The wheel sinks until the soil
+    and ``G`` below is the derivative of what is returned (analytic in the kinematics, a forward
+    difference of the kernel in z and s: see "Derivative").  The wheel sinks until the soil
     carries it; there is no load balance inside.  With F_t = F_tau − F_c split into the shear
     thrust F_tau = r b ∫τ cos θ dθ and the compaction resistance F_c = r b ∫σ sin θ dθ:
 
@@ -1006,8 +1006,8 @@ class BekkerLaw(ContactLaw):
     sticks when it leaves, and it adapts to any soil, load and gravity.  ζ = 1 (default): a
     dropped wheel settles at the steady-state sinkage without oscillation (tests: a 30 kg wheel
     load on dry sand; with ζ = 0 it overshoots by ≈ 75 %).  ``damping`` adds seed 001's constant
-    N·s/m term (default 0).  The closed form keeps c_z a function of z alone, so G stays the exact
-    derivative of lam_w.
+    N·s/m term (default 0).  The closed form keeps c_z a function of the start-of-step z alone,
+    which u_c does not change: G needs no term for it beyond −c_z on the normal row.
 
     Lateral slip.  The lateral shear and bulldozing use the slip angle of the rim point C,
     tan β_C = v_l / sqrt(v_x² + ε²) with v_l = u_c row 1 (ε as in the kinematics): Ishigami's
@@ -1048,6 +1048,7 @@ class BekkerLaw(ContactLaw):
     def __post_init__(self):
         require_soil(self.soil)
         _check_kernel_args(self.n_quad, self.rear_ratio)
+        object.__setattr__(self, "n_quad", int(self.n_quad))
         for name in ("lateral", "bulldozing"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(name, f"must be true or false, got {getattr(self, name)!r}")
@@ -1082,7 +1083,7 @@ class BekkerLaw(ContactLaw):
         ρ = ∫_{c1}^1 (1 − u²)^n du / ((1 − c1) I_n), the share left when the stress peak sits at
         θ_m = c1 θ_f (the rear branch is the front one squeezed onto [0, θ_m]).  k = dW/dz, so
         c_z = damping + 2ζ ρ I_n √(2r (n + 1/2)/g) (k_c + b k_φ) z^n.  A closed form on purpose:
-        it depends on z only (G stays the exact derivative of lam_w) and costs nothing.
+        it depends on the start-of-step z only (so G needs no derivative of it) and costs nothing.
         """
         z = np.maximum(np.asarray(z, dtype=float), 0.0)
         soil = self.soil

@@ -237,8 +237,8 @@ from typing import Any
 import numpy as np
 
 from . import _jit
-from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_range, param,
-                   register)
+from .base import (ContactLaw, ContactProblem, LawOutput, check_int, check_range,
+                   param, register)
 from .soil import Soil, require_soil
 
 from .bekker import rim_wrench          # Wong–Reece integration of rim samples (shared)
@@ -358,9 +358,7 @@ class ElastoplasticLaw(ContactLaw):
         check_range("rear_ratio", self.rear_ratio, 0.0, 0.9)
         check_range("entry_precompaction", self.entry_precompaction, 0.0, 1.0)
         for name in ("n_soil", "n_rim"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 8 <= v <= 4096:
-                raise ParameterError(name, f"must be an integer in [8, 4096], got {v!r}")
+            object.__setattr__(self, name, check_int(name, getattr(self, name), 8, 4096))
         check_range("damping_ratio", self.damping_ratio, 0.0, 100.0)
         check_range("damping", self.damping, 0.0)
         object.__setattr__(self, "_cache", None)        # last evaluate, NumPy path

@@ -58,14 +58,8 @@ import numpy as np
 
 from . import _jit
 from ._linalg import lu as _lu, lu_solve as _lu_solve
-from .base import ConstraintRows, ContactLaw, ContactProblem, LawOutput, check_range, param, register
-
-
-def _as_floats(law, names) -> None:
-    """Store the named (validated) parameters as Python floats: an integer from a scenario file
-    (``k_n = 100000``) would otherwise make Numba compile a second version of the kernel."""
-    for name in names:
-        object.__setattr__(law, name, float(getattr(law, name)))
+from .base import (ConstraintRows, ContactLaw, ContactProblem, LawOutput, as_floats, check_int,
+                   check_range, param, register)
 
 
 @register("ideal_rolling")
@@ -78,7 +72,7 @@ class IdealRolling(ContactLaw):
     def __post_init__(self):
         check_range("baumgarte", self.baumgarte, 0.0, 1.0)
         check_range("margin", self.margin, 0.0)
-        _as_floats(self, ("baumgarte", "margin"))
+        as_floats(self, ("baumgarte", "margin"))
 
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
         if not _jit.ENABLED:
@@ -118,7 +112,7 @@ class ViscoElastic(ContactLaw):
             check_range(name, getattr(self, name), 0.0, lo_open=True)
         for name in ("d_t", "d_l", "d_n"):
             check_range(name, getattr(self, name), 0.0)
-        _as_floats(self, ("k_t", "k_l", "k_n", "d_t", "d_l", "d_n"))
+        as_floats(self, ("k_t", "k_l", "k_n", "d_t", "d_l", "d_n"))
 
     def initial_state(self, nw: int):
         return np.zeros((nw, 2))  # m, tangential deflections δ_t, δ_l
@@ -192,12 +186,12 @@ class Coulomb(ContactLaw):
         check_range("mu", self.mu, 0.0)
         check_range("k_n", self.k_n, 0.0, lo_open=True)
         check_range("d_n", self.d_n, 0.0)
-        check_range("max_iter", self.max_iter, 1)
+        object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1))
         check_range("direction_tol", self.direction_tol, 0.0, lo_open=True)
         check_range("slip_tol", self.slip_tol, 0.0)
         check_range("k_t", self.k_t, 0.0, lo_open=True)
         check_range("d_t", self.d_t, 0.0)
-        _as_floats(self, ("mu", "k_n", "d_n", "k_t", "d_t", "slip_tol", "direction_tol"))
+        as_floats(self, ("mu", "k_n", "d_n", "k_t", "d_t", "slip_tol", "direction_tol"))
 
     def initial_state(self, nw: int):
         # anchor deflection δ [m]; and the last step's slip direction of sliding wheels (zero for

@@ -119,6 +119,24 @@ def test_unknown_parameter_is_named(name):
     assert exc.value.field == "not_a_param"
 
 
+COUNTS = [("coulomb", "max_iter", 1, None), ("bekker", "n_quad", 2, 512),
+          ("elastoplastic", "n_soil", 8, 4096), ("elastoplastic", "n_rim", 8, 4096)]
+
+
+@pytest.mark.parametrize("name, field, lo, hi", COUNTS)
+def test_count_parameters_take_integers_only(name, field, lo, hi):
+    """A float or bool count is refused by name (the compiled kernels would take 30.0 where
+    NumPy's range raises); a NumPy integer is stored as a Python int."""
+    cls = get_law(name)
+    soil = _soil() if cls.uses_soil else None
+    for bad in (float(lo + 1), True, lo - 1, *(() if hi is None else (hi + 1,)), "8"):
+        with pytest.raises(ParameterError, match="must be an integer") as exc:
+            cls.create({field: bad}, soil)
+        assert exc.value.field == field, bad
+    law = cls.create({field: np.int64(lo + 1)}, soil)
+    assert type(getattr(law, field)) is int and getattr(law, field) == lo + 1
+
+
 @pytest.mark.parametrize("name", available_laws())
 def test_parameters_are_documented(name):
     for p in get_law(name).parameters():
