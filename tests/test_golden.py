@@ -97,6 +97,8 @@ def test_golden_sidecar(name):
     assert list(summ["max_sinkage_m"]) == wheels
     assert [summ["max_sinkage_m"][w] for w in wheels] == pytest.approx(g["wheel_sinkage"].max(axis=0))
     assert side["regenerate"] == REGEN_CMD
+    # playable: `rover-sim play tests/golden/<name>.npz` finds the rover
+    assert (ROOT / g["meta"]["urdf"]).is_file(), g["meta"].get("urdf")
 
 
 def test_golden_set_is_complete():
