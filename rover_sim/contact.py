@@ -145,8 +145,8 @@ class WheelContact:
     :class:`~rover_sim.terrain.Slope`, and the compiled path's tables).  The NumPy path is a
     fixed, short sequence of NumPy calls on (nw, ·) arrays (≈ 50 µs for six wheels); the compiled
     path is one kernel call with q on a plane, into a :class:`ContactData` made once (≈ 2 µs for
-    the rocker–bogie's six wheels, benchmarks/bench_contact.py; making the 14 arrays of a new
-    :class:`ContactState` would cost as much again, hence ``out``), and reads ``data.oMi``
+    the rocker–bogie's six wheels, benchmarks/bench_contact.py; a new :class:`ContactState` per
+    call costs ≈ 7 µs, most of it making its 14 arrays, hence ``out``), and reads ``data.oMi``
     (+ ≈ 5 µs) without q.
     """
 
