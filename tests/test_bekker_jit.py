@@ -29,7 +29,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from contact_laws import _jit, bekker, make_law
@@ -265,6 +265,8 @@ def test_realistic_rocker_bogie_agreement():
        b=st.floats(0.03, 0.4), name=st.sampled_from(sorted(PRESETS)),
        n1=st.sampled_from([0.0, 0.4]), lateral=st.booleans(), bulldozing=st.booleans(),
        rear=st.sampled_from([0.0, 0.5]), nq=st.sampled_from([2, 8, 16]))
+@example(z_over_r=0.99, s=0.8046524424417907, tan_beta=2.2250738585e-313, r=0.1619997556128817,
+         b=0.25, name="lete_sand", n1=0.0, lateral=False, bulldozing=True, rear=0.5, nq=16)
 def test_kernel_row_matches_numpy_kernel(z_over_r, s, tan_beta, r, b, name, n1, lateral,
                                          bulldozing, rear, nq):
     """One compiled row (base, then the two difference rows from its cache, then the same rows
@@ -297,6 +299,9 @@ def test_kernel_row_matches_numpy_kernel(z_over_r, s, tan_beta, r, b, name, n1, 
         with np.errstate(divide="ignore", invalid="ignore"):
             shallow = 1.0 + nodes["theta_f"][k] ** -2.0     # inf at θ_f = 0, where all is 0
             tol = TOL["row_eps"] * np.where(scale > 0.0, scale * shallow, 0.0)
+        # a subnormal input (tan β = 2e-313, found by hypothesis) gives subnormal outputs, whose
+        # relative precision is gone: below the smallest normal float, compare absolutely
+        tol = np.maximum(tol, np.finfo(float).tiny)
         # ∂F_l/∂tan β (column 5) is used from the base row only; in the difference rows its
         # saturated nodes (1 + e_y = exp(−|j_y|/K_y) ≪ 1, from expm1) carry absolute, not relative,
         # rounding, so it is not compared there
