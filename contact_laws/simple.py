@@ -160,6 +160,10 @@ class ViscoElastic(ContactLaw):
 
 
 FORCE_ROWS = (0, 1, 2)  # the wrench components coulomb acts on: its Delassus rows (DynamicsOperator)
+# Gauss–Seidel fallback: at most PGS_SWEEPS sweeps, stopping after one that changes no force by
+# more than PGS_TOL × the largest.  On the recorded skid turn's fallback steps a sweep shrinks the
+# change ≈ 20×: 1e-12 after 9 sweeps from zero, round-off (1e-16) after ≈ 15.
+PGS_SWEEPS, PGS_TOL = 200, 1e-13
 
 
 class CoulombState(NamedTuple):
@@ -306,7 +310,7 @@ class Coulomb(ContactLaw):
             if not changed:
                 break
         else:  # the active set cycled: finish with projected Gauss–Seidel from where it got to
-            x = self._pgs(W, u0, z, h, problem.in_contact, x, delta)
+            x, _ = self._pgs(W, u0, z, h, problem.in_contact, x, delta)
             active = problem.in_contact
             fell_back = True
         return x, active, mode, n_solves, fell_back
@@ -322,16 +326,18 @@ class Coulomb(ContactLaw):
             _raise(n_solves)
         return x, active, mode, n_solves, fell_back
 
-    def _pgs(self, W, u0, z, h, active, x, delta, sweeps=200):
+    def _pgs(self, W, u0, z, h, active, x, delta, sweeps=PGS_SWEEPS, tol=PGS_TOL):
         """Block projected Gauss–Seidel over wheels: each wheel's (F_t, F_l, F_n) solves its own
         row with the others frozen, normal first, then the tangential force projected on the
         cone.  Slow (a Python loop) but always inside the cone; only used when the active set
-        does not settle."""
+        does not settle.  Stops after the first sweep that changes no force by more than
+        ``tol`` times the largest, or after ``sweeps``; returns the forces and the sweeps run."""
         x = np.where(active[:, None], x, 0.0)
         hW = h * W
         cn = self.d_n + h * self.k_n
         eps = self._eps(h)
-        for _ in range(sweeps):
+        for k in range(1, sweeps + 1):
+            x_prev = x.copy()
             for i in np.flatnonzero(active):
                 u = u0[i] + np.einsum("ajb,jb->a", hW[i], x)
                 Wii = hW[i, :, i, :]
@@ -342,7 +348,9 @@ class Coulomb(ContactLaw):
                                                  u[:2] + eps * (x[i, :2] + self.k_t * delta[i]))
                 nF, lim = np.linalg.norm(F_T), self.mu * x[i, 2]
                 x[i, :2] = F_T if nF <= lim else F_T * (lim / nF)
-        return x
+            if np.max(np.abs(x - x_prev)) <= tol * np.max(np.abs(x)):
+                break
+        return x, k
 
     def _solve(self, W, u0, z, h, active, mode, s_dir, delta):
         """One linear solve for (F_t, F_l, F_n) of all wheels given their modes."""
@@ -504,17 +512,19 @@ def _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, 
 
 
 @_jit.njit
-def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, sweeps):
+def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, sweeps, tol):
     """In place on x (nw, 3): block projected Gauss–Seidel; mirrors ``Coulomb._pgs``
-    (``Wf = h W`` on the translational rows, 3 nw × 3 nw, as its ``hW``).  False if a wheel's
-    2 × 2 tangential block is singular."""
+    (``Wf = h W`` on the translational rows, 3 nw × 3 nw, as its ``hW``; the same stopping
+    rule).  False if a wheel's 2 × 2 tangential block is singular."""
     nw = z.shape[0]
     cn = d_n + h * k_n
     eps = 1.0 / (h * k_t + d_t)
     for i in range(nw):
         if not in_contact[i]:
             x[i, :] = 0.0
+    x_prev = np.empty_like(x)
     for _ in range(sweeps):
+        x_prev[:, :] = x
         for i in range(nw):
             if not in_contact[i]:
                 continue
@@ -560,6 +570,13 @@ def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
                 x[i, 0], x[i, 1] = F_t, F_l
             else:
                 x[i, 0], x[i, 1] = F_t * (lim / nF), F_l * (lim / nF)
+        d_max = x_max = 0.0
+        for i in range(nw):
+            for a in range(3):
+                d_max = max(d_max, abs(x[i, a] - x_prev[i, a]))
+                x_max = max(x_max, abs(x[i, a]))
+        if d_max <= tol * x_max:
+            break
     return True
 
 
@@ -649,7 +666,8 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                 changed = True
         if not changed:
             return n_solves, False
-    if not _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, 200):
+    if not _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
+                        PGS_SWEEPS, PGS_TOL):
         return -1, True
     for i in range(nw):
         active[i] = in_contact[i]

@@ -35,6 +35,7 @@ TOL = {
     # own stick residual reaches 1.3e-12 on the rocker–bogie: the rows mix N and m/s scales)
     "stick_rel": 1e-10,      # stick rows: |u_T + ε F_T + ε k_t δ|
     "normal_rel": 1e-10,     # |F_n − (k_n (z − h u_n) − d_n u_n)|
+    "pgs_rel": 1e-12,        # Gauss–Seidel stopped by PGS_TOL (1e-13 per sweep) vs all sweeps
     "slide_cos": 1e-11,      # 1 − cos(−F_T, u_T) of sliding wheels (direction_tol 1e-6 rad)
     "cone_rel": 1e-9,        # ‖F_T‖ ≤ μ F_n (1 + tol) + 1e-12 + round-off of the solve:
     "cone_roundoff": 1e-13,  # × max |λ| (μ = 0: a slide row's F_T = 0 comes out at ~1e-14 F_n)
@@ -194,6 +195,27 @@ def test_coulomb_recorded_runs(recorded, run):
     assert stats["stick"] > 0
     if run == "four_wheel_skid":  # the run exercises every branch of the active set
         assert stats["slide"] > 0 and max(stats["solves"]) > 2 and stats["fallback"] > 0
+
+
+def test_coulomb_gauss_seidel_stops_when_converged(recorded):
+    """The fallback stops after the first sweep that moves no force by more than PGS_TOL of the
+    largest; on the skid turn's fallback steps that is well before PGS_SWEEPS, and the forces are
+    those of running every sweep (no stopping rule) to TOL['pgs_rel']."""
+    law = make_law("coulomb")
+    used = []
+    for p, state, _, _ in recorded["four_wheel_skid"]:
+        if not p.in_contact.any() or not law.active_set_numpy(p, state)[4]:
+            continue
+        nw = p.nw
+        W = p.dyn.delassus(S.FORCE_ROWS).reshape(nw, 3, nw, 3)
+        u0 = p.dyn.u_free()[:, :3]
+        x0 = np.zeros((nw, 3))
+        x, k = law._pgs(W, u0, p.z, p.h, p.in_contact, x0, state.delta)
+        x_all, k_all = law._pgs(W, u0, p.z, p.h, p.in_contact, x0, state.delta, tol=-1.0)
+        assert k_all == S.PGS_SWEEPS
+        assert np.max(np.abs(x - x_all)) <= TOL["pgs_rel"] * np.max(np.abs(x_all))
+        used.append(k)
+    assert used and max(used) < S.PGS_SWEEPS // 4, used
 
 
 @pytest.mark.parametrize("params", [
