@@ -5,8 +5,8 @@
 Prints the machine, then for the rover on Flat and Slope terrain the microseconds per
 ``WheelContact.compute`` (all contact quantities of every wheel): the compiled kernel with q into a
 ``ContactData`` made once (``out=cd``, the run loop's call: placements from its own forward
-kinematics, every field written in place), the same returning a new ``ContactState`` (14 new
-arrays), the compiled kernel without q (placements read from ``data.oMi``), and the NumPy
+kinematics, every field written in place), the same without ``out`` (a new ``ContactData``:
+a buffer and its 14 views, per call), the compiled kernel without q (placements read from ``data.oMi``), and the NumPy
 reference; then Pinocchio's ``crba``, ``nonLinearEffects``, both in one call site and
 ``computeAllTerms`` at the same state.  Each figure is over ``--repeats`` runs of ``--number``
 calls: median and min of the per-call wall time, and min of the per-call thread CPU time (less
@@ -203,7 +203,7 @@ def main(argv=None) -> int:
         print(head)
         print(row("compute(data, v, q, out=cd) compiled", timed(
             lambda: wc.compute(data, v, q, cd), args.repeats, args.number), ref))
-        print(row("compute(data, v, q) compiled, new arrays", timed(
+        print(row("compute(data, v, q) compiled, new ContactData", timed(
             lambda: wc.compute(data, v, q), args.repeats, args.number), ref))
         print(row("compute(data, v, out=cd) compiled, oMi", timed(
             lambda: wc.compute(data, v, None, cd), args.repeats, args.number), ref))

@@ -367,18 +367,20 @@ def wong_reece(z, s, r, b, soil: Soil, beta=0.0, n_quad: int = N_QUAD_DEFAULT,
     """
     z, s, r, b, beta = np.broadcast_arrays(*(np.atleast_1d(np.asarray(a, dtype=float))
                                              for a in (z, s, r, b, beta)))
-    _check_kernel_args(n_quad, rear_ratio)
+    n_quad = _check_kernel_args(n_quad, rear_ratio)
     out = _kernel(np.maximum(z, 0.0), np.clip(s, -1.0, 1.0), r, b, np.tan(beta),
-                  _rule(soil, int(n_quad), float(rear_ratio)), bool(lateral), bool(bulldozing),
+                  _rule(soil, n_quad, float(rear_ratio)), bool(lateral), bool(bulldozing),
                   float(gravity), keep_nodes=bool(nodes))
     del out["dFl_dtb"]
     out["theta_r"] = -float(rear_ratio) * out["theta_f"]
     return out
 
 
-def _check_kernel_args(n_quad, rear_ratio):
-    check_int("n_quad", n_quad, 2, 512)
+def _check_kernel_args(n_quad, rear_ratio) -> int:
+    """Checks both; returns n_quad as an int."""
+    n_quad = check_int("n_quad", n_quad, 2, 512)
     check_range("rear_ratio", rear_ratio, 0.0, 1.0)
+    return n_quad
 
 
 def stress_distribution(theta, z, s, r, soil: Soil, rear_ratio: float = 0.0, *, b):
@@ -513,8 +515,7 @@ def steady_state(soil: Soil, r: float, b: float, W: float, slips, n_quad: int = 
     check_range("r", r, 0.0, lo_open=True)
     check_range("b", b, 0.0, lo_open=True)
     check_range("W", W, 0.0, lo_open=True)
-    _check_kernel_args(n_quad, rear_ratio)
-    R = _rule(soil, int(n_quad), float(rear_ratio))
+    R = _rule(soil, _check_kernel_args(n_quad, rear_ratio), float(rear_ratio))
     ns = slips.size
     log_W = math.log(W)
     lat = bool(lateral or bulldozing) and beta != 0.0
@@ -1047,8 +1048,7 @@ class BekkerLaw(ContactLaw):
 
     def __post_init__(self):
         require_soil(self.soil)
-        _check_kernel_args(self.n_quad, self.rear_ratio)
-        object.__setattr__(self, "n_quad", int(self.n_quad))
+        object.__setattr__(self, "n_quad", _check_kernel_args(self.n_quad, self.rear_ratio))
         for name in ("lateral", "bulldozing"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(name, f"must be true or false, got {getattr(self, name)!r}")
@@ -1056,7 +1056,7 @@ class BekkerLaw(ContactLaw):
         check_range("damping", self.damping, 0.0)
         check_range("standstill_speed", self.standstill_speed, 0.0, 10.0, lo_open=True)
         # derived constants, not parameters (not dataclass fields: excluded from eq/hash/repr)
-        object.__setattr__(self, "_rule", _rule(self.soil, int(self.n_quad), float(self.rear_ratio)))
+        object.__setattr__(self, "_rule", _rule(self.soil, self.n_quad, float(self.rear_ratio)))
         n, a = self.soil.n, min(max(self.soil.c1, _RATIO_MIN), _RATIO_MAX)
         # I_n = ∫₀¹ (1 − u²)^n du (Bekker's front arc), ρ = Wong–Reece/Bekker load at s = 0 for
         # small sinkage (peak at θ_m = c1 θ_f): ρ = ∫_a^1 (1 − u²)^n du / ((1 − a) I_n)

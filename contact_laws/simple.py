@@ -162,7 +162,7 @@ class ViscoElastic(ContactLaw):
 FORCE_ROWS = (0, 1, 2)  # the wrench components coulomb acts on: its Delassus rows (DynamicsOperator)
 # Gauss–Seidel fallback: at most PGS_SWEEPS sweeps, stopping after one that changes no force by
 # more than PGS_TOL × the largest.  On the recorded skid turn's fallback steps a sweep shrinks the
-# change ≈ 20×: 1e-12 after 9 sweeps from zero, round-off (1e-16) after ≈ 15.
+# change ≈ 30×: 1e-12 after 9 sweeps from zero, round-off (≤ 2e-16) after 11–12.
 PGS_SWEEPS, PGS_TOL = 200, 1e-13
 
 
@@ -515,7 +515,8 @@ def _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, 
 def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, sweeps, tol):
     """In place on x (nw, 3): block projected Gauss–Seidel; mirrors ``Coulomb._pgs``
     (``Wf = h W`` on the translational rows, 3 nw × 3 nw, as its ``hW``; the same stopping
-    rule).  False if a wheel's 2 × 2 tangential block is singular."""
+    rule, NaN included: a NaN change never stops it).  Returns the sweeps run, −1 if a wheel's
+    2 × 2 tangential block is singular."""
     nw = z.shape[0]
     cn = d_n + h * k_n
     eps = 1.0 / (h * k_t + d_t)
@@ -523,7 +524,8 @@ def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
         if not in_contact[i]:
             x[i, :] = 0.0
     x_prev = np.empty_like(x)
-    for _ in range(sweeps):
+    k = 0
+    for k in range(1, sweeps + 1):
         x_prev[:, :] = x
         for i in range(nw):
             if not in_contact[i]:
@@ -555,11 +557,11 @@ def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
                 a00, a01, a10, a11 = a10, a11, a00, a01
                 b0, b1 = b1, b0
             if a00 == 0.0:
-                return False
+                return -1
             m = a10 / a00
             a11 -= m * a01
             if a11 == 0.0:
-                return False
+                return -1
             y1 = (b1 - m * b0) / a11
             y0 = (b0 - a01 * y1) / a00
             F_t = x[i, 0] - y0
@@ -573,11 +575,14 @@ def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
         d_max = x_max = 0.0
         for i in range(nw):
             for a in range(3):
-                d_max = max(d_max, abs(x[i, a] - x_prev[i, a]))
-                x_max = max(x_max, abs(x[i, a]))
+                d, m = abs(x[i, a] - x_prev[i, a]), abs(x[i, a])
+                if d > d_max or d != d:     # a NaN sticks, as in np.max
+                    d_max = d
+                if m > x_max or m != m:
+                    x_max = m
         if d_max <= tol * x_max:
             break
-    return True
+    return k
 
 
 @_jit.njit
@@ -666,8 +671,8 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                 changed = True
         if not changed:
             return n_solves, False
-    if not _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
-                        PGS_SWEEPS, PGS_TOL):
+    if _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
+                    PGS_SWEEPS, PGS_TOL) < 0:
         return -1, True
     for i in range(nw):
         active[i] = in_contact[i]

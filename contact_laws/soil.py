@@ -39,7 +39,7 @@ import tomllib
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from .base import ParameterError
+from .base import ParameterError, as_floats
 
 __all__ = ["Soil", "SoilFileError", "PRESETS", "get_soil", "available_soils", "load_soil_file",
            "soil_from_mapping", "soil_to_mapping", "soil_to_toml", "resolve_soil"]
@@ -92,8 +92,7 @@ class Soil:
         # n(s) = n + n1 s must stay > 0 for every s in [-1, 1]
         _check("n1", self.n1, lo=-self.n, hi=self.n, lo_open=True, hi_open=True)
         _check("density", self.density, lo=0.0, lo_open=True)
-        for fname in _NUMERIC:   # one type for every value (a TOML integer such as n = 1 included)
-            object.__setattr__(self, fname, float(getattr(self, fname)))
+        as_floats(self, _NUMERIC)   # one type for every value (a TOML integer such as n = 1 included)
 
     def pressure_modulus(self, b):
         """k_c / b + k_phi [N/m^(n+2)] for a wheel (plate) of width ``b`` [m]."""

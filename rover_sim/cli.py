@@ -203,7 +203,8 @@ def _diverged(scn, exc) -> Exception:
 def _warm_up(sim, q0, v0) -> float:
     """Seconds of one step, discarded: the first step of a process compiles the Numba kernels (or
     loads them from Numba's cache), which is not simulation time.  Laws never mutate their state
-    and the simulator is constant, so the run that follows is unchanged."""
+    and the simulator's workspaces (Pinocchio's data, the ContactData) are refilled by every step,
+    so the run that follows is unchanged."""
     t0 = time.perf_counter()
     try:
         sim.step(q0, v0, 0.0, sim.initial_state())

@@ -79,39 +79,29 @@ class ContactData(ContactState):
     ``WheelContact.compute(data, v, q, out=cd)`` (Pinocchio's ``Data``: made once with
     :meth:`WheelContact.create_data`, overwritten by every ``compute`` into it).
 
-    The views are made once, not per step: creating the 14 NumPy arrays of a
-    :class:`ContactState` costs more (≈ 2 µs) than computing their contents.  Copy what must
-    outlive the next ``compute`` (:meth:`ContactState.copy`).  Pickling and ``copy.deepcopy``
-    keep the fields views of the (copied) buffer."""
+    The views are made once, not per step: making the 14 NumPy arrays costs more than computing
+    their contents (≈ 1.9 µs as views of one buffer, against ≈ 1.25 µs of arithmetic;
+    benchmarks/README §6).  Copy what must outlive the next ``compute``
+    (:meth:`ContactState.copy`).  Pickling and ``copy.deepcopy`` keep the fields views of the
+    (copied) buffer."""
 
     _raw = None      # uint8 buffer: the float fields (layout above _fill), then in_contact
-    _dims = (0, 0)   # (nw, nv)
 
     def __reduce__(self):
-        return _data_from_raw, (self._raw.copy(), *self._dims)
-
-
-def _n_floats(nw: int, nv: int) -> int:
-    """Float64 entries of a :class:`ContactData` buffer: A_w, u_c, W_R_C, W_p_O, W_p_C, 8 scalars."""
-    return nw * (6 * nv + 6 + 9 + 3 + 3 + len(_SCALARS))
+        return _data_from_raw, (self._raw.copy(), self.W_p_O.shape[0], self.A_w.shape[1])
 
 
 def _data_from_raw(raw: np.ndarray, nw: int, nv: int) -> ContactData:
     """The :class:`ContactData` whose fields are views of ``raw`` (layout above :func:`_fill`)."""
-    n = _n_floats(nw, nv)
+    o_u, o_R, o_O, o_C, o_S, n = _offsets(nw, nv)
     out = raw[:8 * n].view(np.float64)
-    o_u = 6 * nw * nv
-    o_R = o_u + 6 * nw
-    o_O = o_R + 9 * nw
-    o_C = o_O + 3 * nw
-    o_S = o_C + 3 * nw
     sc = out[o_S:].reshape(len(_SCALARS), nw)
     depth, z, omega, v_x, v_y, v_z, slip, slip_angle = sc  # the order of _SCALARS
     cd = ContactData(out[o_O:o_C].reshape(nw, 3), out[o_C:o_S].reshape(nw, 3),
                      out[o_R:o_O].reshape(nw, 3, 3), depth, z,
                      raw[8 * n:8 * n + nw].view(np.bool_), out[:o_u].reshape(6 * nw, nv),
                      out[o_u:o_R].reshape(nw, 6), omega, v_x, v_y, v_z, slip, slip_angle)
-    cd._raw, cd._dims = raw, (nw, nv)
+    cd._raw = raw
     return cd
 
 
@@ -187,15 +177,13 @@ class WheelContact:
             H0 = terrain.height(np.zeros(nw), np.zeros(nw))
             H0.flags.writeable = False
             self._H_const = H0
-        self._nbytes = 8 * _n_floats(nw, nv) + nw  # a ContactData's buffer
+        self._nbytes = 8 * _offsets(nw, nv)[-1] + nw  # a ContactData's buffer
         self._compiled = False
         if _jit.ENABLED and nw:
             self._prepare_compiled(terrain)
 
     def _prepare_compiled(self, terrain: Terrain) -> None:
         """Constant tables ``ti``, ``tf`` of the compiled path (layout above :func:`_fill`)."""
-        from .terrain import Flat, Slope
-
         pm, nw, nv = self.model.pin_model, len(self._ids), self.model.nv
         try:
             self._chain = KinematicChain(pm, self._ids)
@@ -223,7 +211,7 @@ class WheelContact:
                                 else _CHECK_PRISMATIC if kind == PRISMATIC else _CHECK_NONE)
                 wi[WI_IV] = ci[slot[i], K_IV]
                 wf[WF_E:WF_E + 3] = cf[slot[i], F_A:F_A + 3]
-        self._plane = type(terrain) in (Flat, Slope)
+        self._plane = self._n_const is not None     # Flat or Slope (exact types, __init__)
         if self._plane:  # H = z0 + gx x + gy y, the arithmetic of Slope.height (Flat: gx = gy = 0)
             gx, gy = terrain.gradient(np.zeros(1), np.zeros(1))
             tf[nc + nw, WP_N0:WP_N0 + 3] = self._n_const[0]
@@ -262,8 +250,7 @@ class WheelContact:
 
     def create_data(self) -> ContactData:
         """A new :class:`ContactData` for :meth:`compute`'s ``out`` (contents undefined)."""
-        nw, nv = len(self._ids), self.model.nv
-        return _data_from_raw(np.empty(8 * _n_floats(nw, nv) + nw, np.uint8), nw, nv)
+        return _data_from_raw(np.empty(self._nbytes, np.uint8), len(self._ids), self.model.nv)
 
     def compute(self, data: RoverData, v: np.ndarray, q: np.ndarray | None = None,
                 out: ContactData | None = None) -> ContactState:
@@ -275,8 +262,9 @@ class WheelContact:
         ``data.J``) raises ``ValueError``.  The NumPy path ignores it.
 
         ``out``, optional, a :class:`ContactData` of this ``WheelContact``
-        (:meth:`create_data`), is filled in place and returned: no array is made (the run loop's
-        way).  Without it every call returns new arrays (a caller may keep the result)."""
+        (:meth:`create_data`), is filled in place and returned, its arrays reused (the run
+        loop's way; the compiled path writes them directly, the NumPy path copies its result
+        into them).  Without it every call returns new arrays (a caller may keep the result)."""
         if out is None:
             if not self._compiled:
                 return self._compute_numpy(data, v)
@@ -383,11 +371,29 @@ def _slip_angle(v_t: np.ndarray, v_l: np.ndarray) -> np.ndarray:
 # W_p_O, W_p_C (nw × 3), then the per-wheel scalars in the order of _SCALARS; then in_contact,
 # nw bools.  The ContactData's fields are views of that buffer (_data_from_raw), made once.
 #
-# Constants travel in two tables (every argument of a compiled call costs ~0.05 µs to dispatch):
+# Constants travel in two tables (every argument of a compiled call costs dispatch time: 0.17 µs
+# for one argument, 0.51 µs for seven, measured with no-op kernels):
 # ``ti`` int64: row 0 = (nc, nw), rows 1 … nc the chain of rover_sim._fk (columns K_*), then one
 # row per wheel (columns WI_*); ``tf`` float64: rows 0 … nc − 1 the chain (columns F_*), then one
 # row per wheel (columns WF_*), then the plane (columns WP_*).
 _SCALARS = ("depth", "z", "omega", "v_x", "v_y", "v_z", "slip", "slip_angle")
+_N_SCALARS = len(_SCALARS)
+
+
+def _offsets(nw, nv):
+    """Where the float fields start in a :class:`ContactData` buffer (float64 entries): A_w at
+    0, then u_c, W_R_C, W_p_O, W_p_C, the scalars; and the number of floats (``_offsets_jit``
+    in the kernels)."""
+    o_u = 6 * nw * nv
+    o_R = o_u + 6 * nw
+    o_O = o_R + 9 * nw
+    o_C = o_O + 3 * nw
+    o_S = o_C + 3 * nw
+    return o_u, o_R, o_O, o_C, o_S, o_S + _N_SCALARS * nw
+
+
+_offsets_jit = njit(_offsets)
+
 # wheel rows of ti: chain row of the wheel joint, kind of q check, the wheel joint's column of v,
 # then the support mask (1 on the columns of v that move the wheel)
 WI_SLOT, WI_CHECK, WI_IV, WI_MASK = 0, 1, 2, 3
@@ -415,11 +421,7 @@ def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
     the supporting columns, then v_x, v_y and the slips as :func:`_slip_ratio`, :func:`_slip_angle`.
     Plain indexing throughout: an array view in the loop costs a reference count update."""
     nc, nw, nv = ti[0, 0], ti[0, 1], J.shape[1]
-    o_u = 6 * nw * nv
-    o_R = o_u + 6 * nw
-    o_O = o_R + 9 * nw
-    o_C = o_O + 3 * nw
-    o_S = o_C + 3 * nw
+    o_u, o_R, o_O, o_C, o_S, _ = _offsets_jit(nw, nv)
     pl = nc + nw
     err = 0.0
     for i in range(nw):
@@ -538,7 +540,7 @@ def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
 def _buffers(raw, nw, nv):
     """The float and bool parts of a :class:`ContactData` buffer (one argument to dispatch
     instead of two)."""
-    n = nw * (6 * nv + 29)  # _n_floats
+    n = _offsets_jit(nw, nv)[-1]
     return raw[:8 * n].view(np.float64), raw[8 * n:8 * n + nw].view(np.bool_)
 
 

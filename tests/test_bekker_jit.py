@@ -49,6 +49,8 @@ TOL = {
     "row_eps": 1e-14,       # one kernel row (compiled) vs _kernel: × gross magnitude (1 + θ_f⁻²)
     "near_ulp": 4.0,        # the small-increment identities vs libm, in ulps of the result (cos,
     #                         sin, expm1: ulp of max(|value|, |increment|); pow: of the value)
+    "subnormal_ulps": 16,   # one kernel row: subnormal outputs (tan β ~ 1e-313), in units of the
+    #                         smallest subnormal (measured 1)
 }
 
 COMPILED = _jit.ENABLED
@@ -300,8 +302,8 @@ def test_kernel_row_matches_numpy_kernel(z_over_r, s, tan_beta, r, b, name, n1, 
             shallow = 1.0 + nodes["theta_f"][k] ** -2.0     # inf at θ_f = 0, where all is 0
             tol = TOL["row_eps"] * np.where(scale > 0.0, scale * shallow, 0.0)
         # a subnormal input (tan β = 2e-313, found by hypothesis) gives subnormal outputs, whose
-        # relative precision is gone: below the smallest normal float, compare absolutely
-        tol = np.maximum(tol, np.finfo(float).tiny)
+        # relative precision is gone: allow a few units of the subnormal spacing (measured: 1)
+        tol = np.maximum(tol, TOL["subnormal_ulps"] * np.finfo(float).smallest_subnormal)
         # ∂F_l/∂tan β (column 5) is used from the base row only; in the difference rows its
         # saturated nodes (1 + e_y = exp(−|j_y|/K_y) ≪ 1, from expm1) carry absolute, not relative,
         # rounding, so it is not compared there

@@ -81,6 +81,16 @@ def rover_q(model, rng):
     return q
 
 
+def computed_state(model, data, rng, lower: float = 0.0):
+    """A random (q, v) of ``model`` (the base lowered by up to ``lower`` m, so that wheels touch),
+    with ``data.compute(q, v)`` done."""
+    q, v = random_q(model, rng), rng.normal(size=model.nv)
+    if lower:
+        q[2] -= rng.uniform(0.0, lower)
+    data.compute(q, v)
+    return q, v
+
+
 def assert_states_agree(cs: ContactState, ref: ContactState, what: str = "") -> float:
     """Same shapes and dtypes, and every field within TOL['field_rel']; returns the worst."""
     worst = 0.0
@@ -171,12 +181,10 @@ def test_compiled_fields_are_new_arrays_each_call(rovers):
     wc = WheelContact(model, terrains()["flat"])
     data = model.create_data()
     rng = np.random.default_rng(1)
-    q1, v1 = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q1, v1)
+    q1, v1 = computed_state(model, data, rng)
     cs1 = wc.compute(data, v1, q1)
     kept = {name: getattr(cs1, name).copy() for name in FIELDS}
-    q2, v2 = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q2, v2)
+    q2, v2 = computed_state(model, data, rng)
     cs2 = wc.compute(data, v2, q2)
     for name in FIELDS:
         assert np.array_equal(getattr(cs1, name), kept[name]), name
@@ -265,8 +273,7 @@ def test_a_q_that_is_not_datas_is_refused(rovers):
     wc = WheelContact(model, terrains()["flat"])
     data = model.create_data()
     rng = np.random.default_rng(6)
-    q, v = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q, v)
+    q, v = computed_state(model, data, rng)
     q_other = q.copy()
     q_other[model.iq("left_rocker_joint")] += 1e-3
     with pytest.raises(ValueError, match="not the configuration of the last data.compute"):
@@ -282,8 +289,7 @@ def test_a_new_pinocchio_data_is_picked_up(rovers):
     rng = np.random.default_rng(9)
     for _ in range(3):
         data = model.create_data()
-        q, v = random_q(model, rng), rng.normal(size=model.nv)
-        data.compute(q, v)
+        q, v = computed_state(model, data, rng)
         assert_states_agree(wc.compute(data, v, q), wc._compute_numpy(data, v), "new data")
 
 
@@ -300,8 +306,7 @@ def test_unsupported_joint_falls_back_to_data_placements(rovers, monkeypatch):
     assert wc._compiled and wc._chain is None
     data = model.create_data()
     rng = np.random.default_rng(2)
-    q, v = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q, v)
+    q, v = computed_state(model, data, rng)
     assert_states_agree(wc.compute(data, v, q), wc._compute_numpy(data, v), "no chain")
 
 
@@ -313,8 +318,7 @@ def test_numpy_path_without_numba(rovers, monkeypatch):
     assert not wc._compiled
     data = model.create_data()
     rng = np.random.default_rng(12)
-    q, v = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q, v)
+    q, v = computed_state(model, data, rng)
     cs, ref = wc.compute(data, v, q), wc._compute_numpy(data, v)
     for name in FIELDS:
         assert np.array_equal(getattr(cs, name), getattr(ref, name)), name
@@ -343,11 +347,11 @@ def test_compute_into_contact_data_equals_new_arrays(rovers, monkeypatch, compil
     ids = {name: id(getattr(cd, name)) for name in FIELDS}
     rng = np.random.default_rng(5)
     for _ in range(20):
-        q, v = random_q(model, rng), rng.normal(size=model.nv)
-        q[2] -= rng.uniform(0.0, 0.6)
-        data.compute(q, v)
+        q, v = computed_state(model, data, rng, lower=0.6)
         fresh = wc.compute(data, v, q)
+        cd._raw.fill(0xFF)          # NaN floats, non-0/1 bools: a field left unwritten shows
         assert wc.compute(data, v, q, out=cd) is cd
+        assert_states_agree(cd, wc._compute_numpy(data, v), "out=cd vs NumPy reference")
         for name in FIELDS:
             a, b = getattr(cd, name), getattr(fresh, name)
             assert a.shape == b.shape and a.dtype == b.dtype, name
@@ -361,12 +365,10 @@ def test_contact_data_copy_outlives_the_next_compute(rovers, monkeypatch, compil
     model, wc = _contact(rovers, monkeypatch, compiled)
     data, cd = model.create_data(), wc.create_data()
     rng = np.random.default_rng(6)
-    q1, v1 = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q1, v1)
+    q1, v1 = computed_state(model, data, rng)
     kept = wc.compute(data, v1, q1, out=cd).copy()
     ref1 = wc.compute(data, v1, q1)
-    q2, v2 = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q2, v2)
+    q2, v2 = computed_state(model, data, rng)
     wc.compute(data, v2, q2, out=cd)
     assert type(kept) is ContactState
     for name in FIELDS:
@@ -375,27 +377,24 @@ def test_contact_data_copy_outlives_the_next_compute(rovers, monkeypatch, compil
     assert not np.array_equal(kept.A_w, cd.A_w)  # cd moved on to q2
 
 
-@needs_jit
 @pytest.mark.parametrize("how", ["pickle", "deepcopy"])
-def test_contact_data_survives_pickle_and_deepcopy_as_views(rovers, how):
-    """A pickled simulator (sweep workers) must still fill the arrays its law reads."""
+def test_contact_data_survives_pickle_and_deepcopy_as_views(rovers, monkeypatch, how):
+    """A copied ContactData (or a simulator copied with it) must still fill the arrays its law
+    reads: a plain copy of each field would leave them stale views of nothing."""
     import copy
     import pickle
 
-    model = rovers["rocker_bogie"]
-    wc = WheelContact(model, terrains()["flat"])
+    model, wc = _contact(rovers, monkeypatch, True, terrain="flat")
     data, cd = model.create_data(), wc.create_data()
     rng = np.random.default_rng(7)
-    q, v = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q, v)
+    q, v = computed_state(model, data, rng)
     wc.compute(data, v, q, out=cd)
     cd2 = pickle.loads(pickle.dumps(cd)) if how == "pickle" else copy.deepcopy(cd)
     assert not np.shares_memory(cd2._raw, cd._raw)
     for name in FIELDS:
         assert np.array_equal(getattr(cd2, name), getattr(cd, name)), name
         assert np.shares_memory(getattr(cd2, name), cd2._raw), name
-    q2, v2 = random_q(model, rng), rng.normal(size=model.nv)
-    data.compute(q2, v2)
+    q2, v2 = computed_state(model, data, rng)
     ref = wc.compute(data, v2, q2)
     wc.compute(data, v2, q2, out=cd2)
     for name in FIELDS:

@@ -35,7 +35,8 @@ TOL = {
     # own stick residual reaches 1.3e-12 on the rocker–bogie: the rows mix N and m/s scales)
     "stick_rel": 1e-10,      # stick rows: |u_T + ε F_T + ε k_t δ|
     "normal_rel": 1e-10,     # |F_n − (k_n (z − h u_n) − d_n u_n)|
-    "pgs_rel": 1e-12,        # Gauss–Seidel stopped by PGS_TOL (1e-13 per sweep) vs all sweeps
+    "pgs_rel": 1e-14,        # Gauss–Seidel stopped by PGS_TOL (1e-13 per sweep) vs all sweeps
+    #                          (measured ≤ 1.6e-15 on the skid turn's 16 fallback steps)
     "slide_cos": 1e-11,      # 1 − cos(−F_T, u_T) of sliding wheels (direction_tol 1e-6 rad)
     "cone_rel": 1e-9,        # ‖F_T‖ ≤ μ F_n (1 + tol) + 1e-12 + round-off of the solve:
     "cone_roundoff": 1e-13,  # × max |λ| (μ = 0: a slide row's F_T = 0 comes out at ~1e-14 F_n)
@@ -214,8 +215,34 @@ def test_coulomb_gauss_seidel_stops_when_converged(recorded):
         x_all, k_all = law._pgs(W, u0, p.z, p.h, p.in_contact, x0, state.delta, tol=-1.0)
         assert k_all == S.PGS_SWEEPS
         assert np.max(np.abs(x - x_all)) <= TOL["pgs_rel"] * np.max(np.abs(x_all))
+        # the compiled kernel: same sweeps, same forces
+        x_c = x0.copy()
+        k_c = S._coulomb_pgs(p.h * W.reshape(3 * nw, 3 * nw), p.dyn.u_free(), p.z, p.in_contact,
+                             state.delta, p.h, law.mu, law.k_n, law.d_n, law.k_t, law.d_t, x_c,
+                             S.PGS_SWEEPS, S.PGS_TOL)
+        assert k_c == k and np.max(np.abs(x_c - x)) <= TOL["lam_rel"] * np.max(np.abs(x))
         used.append(k)
     assert used and max(used) < S.PGS_SWEEPS // 4, used
+
+
+def test_coulomb_gauss_seidel_runs_on_through_nan_in_both_paths():
+    """A NaN force never converges: both stopping rules run every sweep (np.max propagates NaN;
+    the kernel must too)."""
+    rng = np.random.default_rng(3)
+    law = make_law("coulomb")
+    nw, h = 2, 1e-3
+    J = rng.normal(size=(3 * nw, 3 * nw))
+    Wf = h * (J @ J.T + np.eye(3 * nw))
+    u_free = rng.normal(size=(nw, 6))
+    u_free[0, 0] = np.nan                 # a NaN slip velocity: F_t, F_l NaN (F_n ≥ 0 clips NaN)
+    z, on, delta = np.full(nw, 1e-3), np.ones(nw, bool), np.zeros((nw, 2))
+    x, k = law._pgs(Wf.reshape(nw, 3, nw, 3) / h, u_free[:, :3], z, h, on, np.zeros((nw, 3)),
+                    delta, sweeps=7)
+    x_c = np.zeros((nw, 3))
+    k_c = S._coulomb_pgs(Wf, u_free, z, on, delta, h, law.mu, law.k_n, law.d_n, law.k_t, law.d_t,
+                         x_c, 7, S.PGS_TOL)
+    assert np.isnan(x).any() and np.isnan(x_c).any()
+    assert k == k_c == 7
 
 
 @pytest.mark.parametrize("params", [

@@ -139,13 +139,15 @@ def test_compiled_delassus_matches_numpy(scenario):
     M_t.flat[::M_t.shape[0] + 1] += sim.h * D
     ref = _Dynamics(sim, M_t, sim.h * (f - c), A_J, b_J, v, cs.A_w)
     W, W_ref = fast.delassus(), ref.delassus()
-    assert np.max(np.abs(W - W_ref)) <= TOL["factor_rel"] * 1e3 * np.max(np.abs(W_ref))
+    # measured ≤ 2.2e-15 relative on the three scenarios (W), ≤ 1.2e-16 (u_free)
+    assert np.max(np.abs(W - W_ref)) <= TOL["factor_rel"] * np.max(np.abs(W_ref))
     assert np.array_equal(W, W.T)
-    assert np.max(np.abs(fast.u_free() - ref.u_free())) <= TOL["dv_abs"]
+    u_ref = ref.u_free()
+    assert np.max(np.abs(fast.u_free() - u_ref)) <= TOL["factor_rel"] * np.max(np.abs(u_ref))
     # the force rows alone (what coulomb asks for), against the full operator's sub-block
     W3 = fast.delassus((0, 1, 2))
     assert W3.shape == (3 * sim.nw, 3 * sim.nw)
-    assert np.max(np.abs(W3 - ref.delassus((0, 1, 2)))) <= TOL["factor_rel"] * 1e3 * np.max(np.abs(W_ref))
+    assert np.max(np.abs(W3 - ref.delassus((0, 1, 2)))) <= TOL["factor_rel"] * np.max(np.abs(W_ref))
     with pytest.raises(ValueError, match="rows"):
         fast.delassus((0, 6))
 
