@@ -4,12 +4,14 @@
 
 Prints the machine, then
 1. microseconds for one ``BekkerLaw.evaluate`` on six wheels (forces and G), median and min of
-   many repeats, compiled (``contact_laws._jit``, Numba) and NumPy side by side, for the default
-   parameters, lateral/bulldozing variants and six rocker–bogie wheels (sizes from the URDF), the
-   first call of the compiled kernel in this process (compile, or load from Numba's cache), and
-   the bare NumPy kernel;
-2. the steady-state solve for 10 slips against ``steady_state_reference`` (quad + brentq), side by
-   side: times, ratio and the largest relative difference per output column.
+   many repeats of the law's kernel (compiled by Numba through ``contact_laws._jit``; with
+   ``ROVER_SIM_JIT=0`` the same kernel interpreted), for the default parameters,
+   lateral/bulldozing variants and six rocker–bogie wheels (sizes from the URDF), the first call
+   of the kernel in this process (compile, or load from Numba's cache), and ``wong_reece`` (the
+   same row kernel, forces only) on the six wheels;
+2. the steady-state solve for 10 slips against the oracle ``steady_state_reference`` (quad +
+   brentq, tests/oracles/bekker_reference.py), side by side: times, ratio and the largest relative
+   difference per output column.
 
 Targets (from the issues): one six-wheel evaluation ≤ 100 µs (issue 4), ≤ 20 µs compiled (the
 bekker share of issue 8's 100 µs step); steady state ≥ 100× faster than the quad+root version
@@ -30,12 +32,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from contact_laws import _jit, make_law  # noqa: E402
 from contact_laws.base import ContactProblem  # noqa: E402
-from contact_laws.bekker import steady_state, steady_state_reference, wong_reece  # noqa: E402
+from contact_laws.bekker import steady_state, wong_reece  # noqa: E402
 from contact_laws.kinematics import slip_angle, slip_ratio  # noqa: E402
 from contact_laws.soil import get_soil  # noqa: E402
 
 
 from machine import machine_block  # noqa: E402  (benchmarks/machine.py)
+from tests.oracles.bekker_reference import steady_state_reference  # noqa: E402
 
 
 def timed(f, repeats: int) -> tuple[float, float, float]:
@@ -109,13 +112,14 @@ def main(argv=None) -> int:
     rb = rocker_bogie_wheels()
     law = make_law("bekker", {}, soil)
     t0 = time.perf_counter()
-    law._evaluate_compiled(p)
+    law.evaluate(p, None)
     first = time.perf_counter() - t0
+    repeats = args.repeats if _jit.ENABLED else max(args.repeats // 50, 20)   # interpreted: slow
     print(f"\n1. BekkerLaw.evaluate, {p.nw} wheels, soil dry_sand, h = {p.h} s "
-          f"(forces + G = ∂lam_w/∂u_c), {args.repeats} repeats; compiled path "
-          f"{'ON' if _jit.ENABLED else 'OFF (ROVER_SIM_JIT=0 or no Numba: plain Python)'}")
-    print(f"   {'':56s} {'compiled µs':>17s}   {'NumPy µs':>15s}")
-    print(f"   {'variant':56s} {'median':>8s} {'min':>8s}   {'median':>7s} {'min':>7s} {'ratio':>6s}")
+          f"(forces + G = ∂lam_w/∂u_c), {repeats} repeats; kernel "
+          f"{'compiled' if _jit.ENABLED else 'INTERPRETED (ROVER_SIM_JIT=0)'}")
+    print(f"   {'':56s} {'µs':>17s}")
+    print(f"   {'variant':56s} {'median':>8s} {'min':>8s}")
     variants = [("default (lateral on, bulldozing off)", {}, p),
                 ("lateral off", {"lateral": False}, p),
                 ("lateral + bulldozing", {"bulldozing": True}, p),
@@ -124,19 +128,15 @@ def main(argv=None) -> int:
                 ("rocker-bogie, bulldozing + rebound 0.3", {"bulldozing": True, "rear_ratio": 0.3}, rb)]
     for label, params, prob in variants:
         law = make_law("bekker", params, soil)
-        cm, cl, _ = timed(lambda: law._evaluate_compiled(prob), args.repeats)
-        nm, nl, _ = timed(lambda: law._evaluate_numpy(prob), max(args.repeats // 5, 20))
-        print(f"   {label + f' (n_quad {law.n_quad})':56s} {cm * 1e6:8.1f} {cl * 1e6:8.1f}   "
-              f"{nm * 1e6:7.1f} {nl * 1e6:7.1f} {nm / cm:6.1f}")
-    print(f"   first compiled call in this process (compile, or load from Numba's cache): "
-          f"{first * 1e3:.0f} ms")
+        cm, cl, _ = timed(lambda: law.evaluate(prob, None), repeats)
+        print(f"   {label + f' (n_quad {law.n_quad})':56s} {cm * 1e6:8.1f} {cl * 1e6:8.1f}")
+    print(f"   first call in this process (compile, or load from Numba's cache): {first * 1e3:.0f} ms")
     law = make_law("bekker", {}, soil)
     med, lo, p90 = timed(lambda: wong_reece(p.z, p.slip, p.r, p.b, soil, beta=p.slip_angle,
-                                            n_quad=law.n_quad, lateral=True), args.repeats)
-    print(f"   {'bare NumPy kernel wong_reece (forces only, lateral)':52s} median {med * 1e6:.1f}, "
-          f"min {lo * 1e6:.1f} µs")
-    print("   target (issue 4): ≤ 100 µs per six-wheel evaluation on this machine (the compiled path is the default;"
-          " the NumPy column is the ROVER_SIM_JIT=0 fallback)")
+                                            n_quad=law.n_quad, lateral=True), repeats)
+    print(f"   {'wong_reece, the same row kernel (forces only, lateral)':56s} {med * 1e6:8.1f} "
+          f"{lo * 1e6:8.1f}")
+    print("   targets: ≤ 100 µs per six-wheel evaluation (issue 4), ≤ 20 µs compiled (issue 8)")
 
     slips = np.linspace(-0.5, 0.9, 10)
     r, b, W = 0.15, 0.10, 100.0

@@ -55,7 +55,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from rover_sim.scenario import build, load_scenario  # noqa: E402
-from rover_sim.simulate import simulate  # noqa: E402
+from rover_sim.run import Run, run, simulate  # noqa: E402
 
 ROVERS = {
     "rocker_bogie": "scenarios/rocker_bogie_flat_sand.toml",
@@ -64,7 +64,7 @@ ROVERS = {
 }
 LAWS = ("ideal_rolling", "visco_elastic", "coulomb", "bekker", "elastoplastic")
 SETTLE_S = {"rocker_bogie": 1.6, "four_wheel": 1.4, "single_wheel_testbed": 0.5}  # s of sim time
-PHASES = ("dynamics", "contact", "law", "solve")
+PHASES = ("dynamics", "step")
 
 
 from machine import load, machine_block  # noqa: E402  (benchmarks/machine.py)
@@ -74,25 +74,37 @@ from machine import load, machine_block  # noqa: E402  (benchmarks/machine.py)
 def build_for(rover: str, law: str):
     overrides = ["testbed.slip=0.0"] if (rover == "single_wheel_testbed" and law == "ideal_rolling") else []
     scn = load_scenario(ROOT / ROVERS[rover], overrides, law=law)
-    sim, q, v = build(scn)
-    return scn, sim, q, v
+    r = build(scn)
+    return scn, r.sim, r.q0, r.v0
 
 
 def settle(sim, q, v, seconds: float):
-    state, t = sim.initial_state(), 0.0
-    for k in range(int(round(seconds / sim.h))):
-        res = sim.step(q, v, t, state)
-        q, v, state, t = res.q, res.v, res.state, (k + 1) * sim.h
-    return q, v, state, t
+    """(q, v, state, t) after ``seconds`` of the run loop from (q, v)."""
+    data = run(Run(sim, q, v, int(round(seconds / sim.h)) - 1))
+    return data.q.copy(), data.v.copy(), data.state, data.t
 
 
 def run_from(sim, q, v, state, t, n_steps: int, record_every: int):
-    """simulate() from a snapshot; laws never mutate their state (contract), so it is reusable."""
-    sim.initial_state = lambda s=state: s  # simulate() starts from sim.initial_state()
-    try:
-        return simulate(sim, q, v, n_steps * sim.h, record_every=record_every, t0=t)
-    finally:
-        del sim.initial_state
+    """The run loop with a trace recorder from a snapshot (a law never mutates a state: reusable)."""
+    return simulate(sim, q, v, n_steps * sim.h, record_every=record_every, t0=t, state=state)
+
+
+def phase_split(sim, q, v, state, t, n_steps: int) -> dict:
+    """µs per step of Pinocchio's passes and of the rest of the step (the fused kernel, or the
+    generic path's kernels and law calls), timed around the two calls of ``Simulator.advance``:
+    the timing wraps the step, nothing inside it is timed."""
+    data = sim.create_data()
+    data.reset(q, v, t, state)
+    acc = {p: 0.0 for p in PHASES}
+    clock = time.perf_counter
+    for _ in range(n_steps):
+        t0 = clock()
+        sim.dynamics_passes(data)
+        t1 = clock()
+        sim.kernel_step(data)
+        acc["dynamics"] += t1 - t0
+        acc["step"] += clock() - t1
+    return {p: acc[p] / n_steps for p in PHASES}
 
 
 def bench_step(rover: str, law: str, n_steps: int, repeats: int) -> dict:
@@ -107,18 +119,11 @@ def bench_step(rover: str, law: str, n_steps: int, repeats: int) -> dict:
         run_from(sim, q, v, state, t, n_steps, rec)
         cpu.append((time.thread_time() - c0) / (n_steps + 1))
         wall.append((time.perf_counter() - w0) / (n_steps + 1))
-    # phase split (timing hook), median over repeats of the per-step phase means
     splits = {p: [] for p in PHASES}
     for _ in range(max(3, repeats // 2)):
-        sim.timing = {}
-        run_from(sim, q, v, state, t, n_steps, rec)
-        n = sim.timing.get("steps")
-        if not n:   # a Simulator without the timing hook (an older rover_sim): no split
-            splits = None
-            break
+        one = phase_split(sim, q, v, state, t, n_steps)
         for p in PHASES:
-            splits[p].append(sim.timing.get(p, 0.0) / n)
-    sim.timing = None
+            splits[p].append(one[p])
     # memory of one run
     tracemalloc.start()
     run_from(sim, q, v, state, t, n_steps, rec)
@@ -155,7 +160,8 @@ def print_step_table(rows: list[dict], n_steps: int, repeats: int) -> None:
 
 # ------------------------------------------------------------------- 2. steady state
 def bench_steady(soils: list[str]) -> list[dict]:
-    from contact_laws.bekker import steady_state, steady_state_reference
+    from contact_laws.bekker import steady_state
+    from tests.oracles.bekker_reference import steady_state_reference
     from contact_laws.soil import get_soil
 
     slips = np.linspace(-0.5, 0.9, 10)
@@ -187,7 +193,7 @@ def print_steady(rows: list[dict]) -> None:
     r0 = rows[0]
     print(f"\n2. Single-wheel steady state, law bekker (defaults), 10 slips {r0['slips'][0]:g}…"
           f"{r0['slips'][-1]:g}, wheel r = {r0['r']} m, b = {r0['b']} m, load W = {r0['W']} N: "
-          "bekker.steady_state vs bekker.steady_state_reference (quad + brentq)")
+          "bekker.steady_state vs the oracle tests/oracles/bekker_reference.py (quad + brentq)")
     print(machine_block())
     print("   difference: |fast − ref|/ref for the sinkage; forces and torque relative to max(|ref|, 1 % of W (× r))")
     print(f"   {'soil':14s} {'ref ms':>9s} {'fast ms':>9s} {'ratio':>7s}   max rel. difference: "

@@ -1,11 +1,11 @@
-"""Optional compilation of the hot per-step kernels with Numba.
+"""Compilation of the per-step kernels with Numba: the one implementation of every hot path.
 
-``contact_laws`` runs on NumPy and SciPy alone (DESIGN §2): every law has a vectorised NumPy
-implementation, which is the reference.  A step of a six-wheel rover is a few hundred small-array
-NumPy calls of 1–3 µs each, so the laws and the integrator also carry loop-level kernels that
-Numba compiles to machine code (``benchmarks/README.md`` has the figures).  They are used when
-Numba is importable and ``ROVER_SIM_JIT`` is not ``0``; the tests check every compiled kernel
-against its NumPy reference.
+Each hot path (contact geometry, every built-in law, the KKT solve, the configuration update) is
+written once, as a loop-level kernel decorated with :func:`njit`.  Numba compiles it to machine
+code; with ``ROVER_SIM_JIT=0`` (read once, here, at import) the *same* functions run as plain
+Python, for debugging with a Python debugger or coverage — slowly (≈ 100× slower), never as a
+second implementation.  What checks the kernels are the oracles in ``tests/`` written from the
+equations (dense solves, scipy quadrature, Pinocchio's kinematics).
 
 Options, and why:
 
@@ -13,8 +13,8 @@ Options, and why:
   (or in Numba's user cache when that is not writable); later processes load it.
 - ``error_model="numpy"``: division by zero gives ``inf``/``nan`` as the NumPy path does, instead
   of raising, and costs no check per division.
-- no ``fastmath``: IEEE arithmetic, so the compiled and NumPy paths differ only by round-off and a
-  run is bit-identical from one process to the next.  The one exception is opt-in, for inner
+- no ``fastmath``: IEEE arithmetic, so a run is bit-identical from one process to the next (and
+  the interpreted kernels differ from the compiled ones by round-off only).  The one exception is opt-in, for inner
   products: ``njit(fn, reduce=True)`` lets the compiler reassociate the sum (and fuse multiply-add)
   so that it vectorises (2–3× faster on the Delassus build's Gram products, n = 20, measured
   here; a plain loop is one chain of dependent additions).
@@ -25,12 +25,10 @@ from __future__ import annotations
 
 import os
 
-try:  # pragma: no cover - which branch runs depends on the environment
-    if os.environ.get("ROVER_SIM_JIT", "1").strip() in ("0", "false", "no", "off"):
-        raise ImportError("disabled by ROVER_SIM_JIT")
-    import numba as _numba
-except ImportError:
-    _numba = None
+import numba as _numba  # a required dependency
+
+if os.environ.get("ROVER_SIM_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+    _numba = None  # the kernels run interpreted
 
 ENABLED: bool = _numba is not None
 
@@ -38,8 +36,7 @@ ENABLED: bool = _numba is not None
 def njit(fn=None, *, reduce: bool = False):
     """Compile ``fn`` with the options above, or return it unchanged without Numba.
 
-    Without Numba the plain-Python kernel still runs (slowly); callers choose the NumPy path
-    when ``ENABLED`` is false.  ``reduce=True``: see the module docstring (inner products only)."""
+    With ``ROVER_SIM_JIT=0`` the function is returned as it is (interpreted).  ``reduce=True``: see the module docstring (inner products only)."""
     if fn is None:
         return lambda f: njit(f, reduce=reduce)
     if _numba is None:

@@ -69,9 +69,11 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from importlib import metadata
-from typing import Any, ClassVar, Mapping, Protocol
+from typing import Any, Callable, ClassVar, Mapping, NamedTuple, Protocol
 
 import numpy as np
+
+from ._jit import njit
 
 ENTRY_POINT_GROUP = "rover_sim.contact_laws"
 
@@ -171,6 +173,106 @@ class LawOutput:
     extras: Mapping[str, np.ndarray] = field(default_factory=dict)  # law-specific per-wheel channels
 
 
+# ------------------------------------------------------------------------------ law kernels
+# The per-wheel scalars a kernel receives, rows of ``sc`` (8, nw): the order of the contact's
+# buffer (rover_sim.contact), so the step passes a view, not a copy.
+SCALARS = ("depth", "z", "omega", "v_x", "v_y", "v_z", "slip", "slip_angle")
+SC_DEPTH, SC_Z, SC_OMEGA, SC_VX, SC_VY, SC_VZ, SC_SLIP, SC_SLIP_ANGLE = range(8)
+# what the step does around a law kernel
+MODE_EXPLICIT = 0   # the kernel fills lam (nw, 6) and G (nw, 6, 6)
+MODE_ROWS = 1       # the kernel fills mask, target, unilateral (nw, 6): constraint rows
+MODE_DYNAMICS = 2   # as explicit (G ignored: zero), given the step's Delassus W and u_free
+
+
+class LawKernel(NamedTuple):
+    """A built-in law's compiled kernels and constants (checklist item 8).
+
+    ``evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask, target, uni)``
+    returns 0 or an error status, and writes its outputs (every entry of them: the step does not
+    clear them); ``advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next)``
+    writes the new state into ``st_next``.  ``st``: the law's state packed in one float64 array
+    (``n_state`` entries; :meth:`ContactLaw.pack_state`).  ``rows``: for ``MODE_DYNAMICS``, the
+    wrench components whose Delassus block the law reads (``W`` is then (k nw, k nw))."""
+
+    evaluate: Callable
+    advance: Callable
+    mode: int
+    prm: np.ndarray          # float64 (k,): the law's scalar parameters
+    tab: np.ndarray          # float64 (m, p): its tables (quadrature rules ...), (1, 1) if none
+    n_state: int = 0
+    rows: tuple[int, ...] | None = None
+
+
+@njit
+def no_state_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next):
+    """``LawKernel.advance`` of a law without state."""
+    return 0
+
+
+def scalars(problem: "ContactProblem") -> np.ndarray:
+    """The ``sc`` rows of a kernel (SCALARS order) from a :class:`ContactProblem`; every per-wheel
+    array must have nw entries (a kernel reads without bounds checks)."""
+    nw = problem.nw
+    sc = np.empty((len(SCALARS), nw))
+    for k, name in enumerate(SCALARS):
+        x = getattr(problem, name)
+        if x is None and name == "depth":
+            x = problem.z
+        x = np.asarray(x, dtype=float)
+        if x.shape != (nw,):
+            raise ValueError(f"ContactProblem.{name}: shape {x.shape}, expected ({nw},)")
+        sc[k] = x
+    if np.shape(problem.in_contact) != (nw,) or np.shape(problem.u_c) != (nw, 6):
+        raise ValueError(f"ContactProblem: in_contact must be ({nw},) and u_c ({nw}, 6)")
+    return sc
+
+
+def _per_wheel(x, nw: int) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), (nw,)))
+
+
+def kernel_evaluate(kern: LawKernel, problem: "ContactProblem", st: np.ndarray) -> "LawOutput":
+    """``ContactLaw.evaluate`` through a law's kernel (the Python API of a built-in law; the
+    simulator's fused step calls the same kernel directly)."""
+    nw = problem.nw
+    lam, G = np.zeros((nw, 6)), np.zeros((nw, 6, 6))
+    mask = np.zeros((nw, 6), dtype=np.bool_)
+    target = np.zeros((nw, 6))
+    uni = np.zeros((nw, 6), dtype=np.bool_)
+    if kern.mode == MODE_DYNAMICS:
+        if problem.dyn is None:
+            raise ValueError("this law needs the step's dynamics (problem.dyn)")
+        W = np.ascontiguousarray(problem.dyn.delassus(kern.rows), dtype=float)
+        u_free = np.ascontiguousarray(problem.dyn.u_free(), dtype=float)
+    else:
+        W, u_free = np.zeros((0, 0)), np.zeros((nw, 6))
+    status = kern.evaluate(float(problem.h), float(problem.gravity), kern.prm, kern.tab,
+                           _per_wheel(problem.r, nw), _per_wheel(problem.b, nw), scalars(problem),
+                           np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
+                           np.ascontiguousarray(problem.u_c, dtype=float), W, u_free,
+                           np.ascontiguousarray(st, dtype=float), lam, G, mask, target, uni)
+    if status:
+        raise FloatingPointError(f"law kernel status {status}")
+    if kern.mode == MODE_ROWS:
+        return LawOutput(lam_w=lam, rows=ConstraintRows(mask, target, uni))
+    return LawOutput(lam_w=lam, G=G if kern.mode == MODE_EXPLICIT else None)
+
+
+def kernel_advance(kern: LawKernel, problem: "ContactProblem", st: np.ndarray, u_next: np.ndarray,
+                   lam_applied: np.ndarray) -> np.ndarray:
+    """``ContactLaw.advance`` through a law's kernel: the new packed state."""
+    nw = problem.nw
+    st_next = np.empty(kern.n_state * nw if kern.n_state else 0)
+    kern.advance(float(problem.h), kern.prm, kern.tab, _per_wheel(problem.r, nw),
+                 _per_wheel(problem.b, nw), scalars(problem),
+                 np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
+                 np.ascontiguousarray(problem.u_c, dtype=float),
+                 np.ascontiguousarray(u_next, dtype=float),
+                 np.ascontiguousarray(lam_applied, dtype=float),
+                 np.ascontiguousarray(st, dtype=float), st_next)
+    return st_next
+
+
 @dataclass(frozen=True)
 class ContactLaw:
     """Base class of every law; see the module docstring for the checklist."""
@@ -190,6 +292,23 @@ class ContactLaw:
     def advance(self, problem: ContactProblem, state: Any, u_next: np.ndarray,
                 lam_applied: np.ndarray) -> Any:
         return state
+
+    def kernel(self) -> LawKernel | None:
+        """The law's compiled kernels (checklist item 8), or None: the simulator then calls
+        :meth:`evaluate` and :meth:`advance` (the generic path, e.g. a plain-NumPy plug-in)."""
+        return None
+
+    def pack_state(self, state: Any, nw: int) -> np.ndarray:
+        """The state as the kernel's float64 array (laws with a kernel and a state)."""
+        return np.zeros(0)
+
+    def unpack_state(self, st: np.ndarray, nw: int) -> Any:
+        """The inverse of :meth:`pack_state`."""
+        return None
+
+    # Optional hook (checklist item 4): a law with a single-wheel steady-state solver defines
+    # ``steady_state(r, b, W, slips, gravity=9.81) -> Mapping`` of the steady-state columns.
+    steady_state: ClassVar[Callable | None] = None
 
     @classmethod
     def create(cls, params: Mapping[str, Any] | None = None, soil: Any = None) -> "ContactLaw":

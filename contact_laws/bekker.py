@@ -7,6 +7,8 @@ width b:
     entry angle   θ_f = arccos(1 − z/r)            exit angle   θ_r = −rear_ratio · θ_f
     peak angle    θ_m = (c1 + c2 s) θ_f            (Wong & Reece 1967, J. Terramech. 4(1) 81–98)
 
+with the ratio c1 + c2 s held in [0.01, 0.99] so that both branches below keep a length.
+
 Normal stress (Bekker 1956 pressure–sinkage applied to the local depth r(cos θ − cos θ_f); the
 rear branch is the front branch mapped onto [θ_r, θ_m], Wong & Reece 1967):
 
@@ -56,10 +58,14 @@ Numerics.  σ has a kink at θ_m and both branches have power-law end behaviour,
 [θ_r, θ_m] and [θ_m, θ_f] gets its own fixed ``n_quad``-point Gauss–Legendre rule; with the same
 rule on both branches the rear σ at node i equals the front σ at node n_quad−1−i (the rear formula
 is the front one at the mirrored node), so σ is evaluated once.  The rule is checked against
-adaptive ``scipy.integrate.quad`` of the same integrands (:func:`wong_reece_reference`): with the
-default 8 points per branch the largest difference over all presets, sinkages 1 mm–5 cm, slips
-−0.5…0.9, wheels r = 0.058–0.4 m, with and without rebound, lateral and bulldozing on, is 4.2e-4
-of the gross magnitude ∫|terms| (T in skid, where τ changes sign, converges slowest).
+adaptive ``scipy.integrate.quad`` of the same integrands (``tests/oracles/bekker_reference.py``):
+with the default 8 points per branch the largest difference over all presets, sinkages 1 mm–5 cm,
+slips −0.5…0.9, wheels r = 0.058–0.4 m, with and without rebound, lateral and bulldozing on, is
+4.2e-4 of the gross magnitude ∫|terms| (T in skid, where τ changes sign, converges slowest).
+Outside that grid the fixed rule converges more slowly, about as n_quad⁻³: deeper than r/2, in
+harder skid (s < −0.5, where τ changes sign along the arc with a large ν) or sliding sideways
+(|tan β| > 10, the lateral shear saturating in a thin layer behind θ_f), up to ~1.3 % with 8
+points and 0.3 % with 16 (measured in tests/test_bekker_oracle.py).
 
 Wheels moving backwards (rω and v negative) are the mirror image: the kernel works with |motion|
 and :class:`BekkerLaw` orients the result (the slip ratio is invariant under reversal); the law
@@ -68,10 +74,12 @@ also fades the tangential force and torque at standstill (seed 001) — see its 
 Beyond z = r (θ_f = π/2, more than half the wheel buried) Wong–Reece has no meaning; θ_f is held
 at π/2 there and the steady-state solver reports such a load as not carried.
 
-Compiled path.  :class:`BekkerLaw` runs the loop-level kernel :func:`_bekker_law_kernel` (one wheel,
-one node at a time, Numba via ``contact_laws._jit``) when Numba is available, and the vectorised
-NumPy code (``BekkerLaw._evaluate_numpy``, the reference) otherwise; both give the same lam_w and G
-up to round-off (tests/test_bekker_jit.py).  The steady-state solver stays on NumPy.
+Compiled path.  There is one implementation of the rim integrals, :func:`_wong_reece_row` (one
+wheel, one quadrature node at a time), compiled by Numba through ``contact_laws._jit``.
+:class:`BekkerLaw` calls it through :func:`_bekker_law_kernel`; :func:`wong_reece` and the
+steady-state solver loop it over their rows (:func:`_wong_reece_rows`).  With ``ROVER_SIM_JIT=0``
+the same functions run interpreted (slowly; for debugging).  The tests check them against oracles
+written from the equations above (``tests/oracles/bekker_reference.py``: ``quad`` and ``brentq``).
 
 Bekker's closed forms (Bekker 1956; Wong, op. cit. §4.2) for a towed rigid wheel whose contact arc
 is approximated to second order in x (the circle by a parabola z(x) = z0 − x²/D, D = 2r) and
@@ -89,17 +97,19 @@ from functools import lru_cache
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy import integrate, optimize, special
+from scipy import special
 
 from . import _jit
+from .base import (MODE_EXPLICIT, SC_OMEGA, SC_SLIP, SC_VX, SC_Z, LawKernel, no_state_advance,
+                   scalars)
 from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_int, check_range,
                    param, register)
 from .kinematics import SLIP_EPS
 from .soil import Soil, require_soil
 
-__all__ = ["wong_reece", "wong_reece_reference", "stress_distribution", "rim_wrench",
-           "steady_state", "steady_state_reference", "bekker_static_sinkage",
-           "bekker_compaction_resistance", "standstill_factor", "BekkerLaw", "STEADY_COLUMNS"]
+__all__ = ["wong_reece", "stress_distribution", "rim_wrench", "steady_state",
+           "bekker_static_sinkage", "bekker_compaction_resistance", "standstill_factor", "BekkerLaw",
+           "STEADY_COLUMNS"]
 
 # Guard on θ_m/θ_f = c1 + c2 s: keep the peak strictly inside the arc so both branches have length.
 _RATIO_MIN, _RATIO_MAX = 0.01, 0.99
@@ -119,28 +129,19 @@ def _gauss_legendre_01(nq: int) -> tuple[np.ndarray, np.ndarray]:
     return u, w
 
 
-class _Rule(NamedTuple):
-    """Everything the kernel needs that does not change from step to step (soil, rule, exit)."""
+# slots of the constant vector ``prm`` the compiled kernels read: the soil's (filled by _rule), then
+# the law's (filled per law in BekkerLaw.__post_init__, 0 for the bare Wong–Reece kernel)
+_N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO, _V0, _DAMP, _DCOEF = range(16)
+_N_PRM = 16
 
-    nq: int
-    P: np.ndarray        # (2nq,) node angle / θ_f = P + a Q, a = θ_m/θ_f (rear nodes, then front)
-    Q: np.ndarray
-    Wp: np.ndarray       # (2nq,) node weight / θ_f = Wp + a Wq
-    Wq: np.ndarray
-    n0: float
-    n1: float
-    k_c: float
-    k_phi: float
-    c: float
-    tan_phi: float
-    inv_K: float
-    inv_K_y: float
-    c1: float
-    c2: float
+
+class _Rule(NamedTuple):
+    """What the kernel needs that does not change from step to step (soil, rule, exit angle)."""
+
+    tab: np.ndarray      # (4, 2nq) P, Q, Wp, Wq: node angle / θ_f = P + a Q and node weight / θ_f =
+    #                      Wp + a Wq with a = θ_m/θ_f (rear nodes, then front)
+    prm: np.ndarray      # (_N_PRM,) the soil's slots _N0 … _RHO; the law's slots 0
     clip_ratio: bool     # c1 ± c2 can leave [_RATIO_MIN, _RATIO_MAX] for some s in [−1, 1]
-    D1: float
-    D2: float
-    rho: float
 
 
 @lru_cache(maxsize=64)
@@ -149,21 +150,21 @@ def _rule(soil: Soil, nq: int, rear_ratio: float) -> _Rule:
     rho_r = rear_ratio
     # rear branch θ ∈ [θ_r, θ_m] = θ_f [−ρ, a]: θ/θ_f = −ρ(1 − u) + a u, weight θ_f (a + ρ) w
     # front branch θ ∈ [θ_m, θ_f] = θ_f [a, 1]: θ/θ_f = u + a (1 − u),  weight θ_f (1 − a) w
-    P = np.concatenate((-rho_r * (1.0 - u), u))
-    Q = np.concatenate((u, 1.0 - u))
-    Wp = np.concatenate((rho_r * w, w))
-    Wq = np.concatenate((w, -w))
-    for a_ in (P, Q, Wp, Wq):
-        a_.flags.writeable = False
+    tab = np.stack((np.concatenate((-rho_r * (1.0 - u), u)), np.concatenate((u, 1.0 - u)),
+                    np.concatenate((rho_r * w, w)), np.concatenate((w, -w))))
     phi = soil.friction_angle
     X_c = math.pi / 4 - phi / 2            # soil destructive angle
     cot_X = 1.0 / math.tan(X_c)
     D1 = cot_X + math.tan(X_c + phi)
     D2 = cot_X + cot_X * cot_X * math.tan(phi)   # cot² X_c / cot φ
+    prm = np.zeros(_N_PRM)
+    prm[[_N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO]] = (
+        soil.n, soil.n1, soil.k_c, soil.k_phi, soil.cohesion, math.tan(phi), 1.0 / soil.K,
+        1.0 / soil.K_y, soil.c1, soil.c2, D1, D2, soil.density)
     clip = soil.c1 - abs(soil.c2) < _RATIO_MIN or soil.c1 + abs(soil.c2) > _RATIO_MAX
-    return _Rule(nq, P, Q, Wp, Wq, soil.n, soil.n1, soil.k_c, soil.k_phi, soil.cohesion,
-                 math.tan(phi), 1.0 / soil.K, 1.0 / soil.K_y, soil.c1, soil.c2, clip, D1, D2,
-                 soil.density)
+    # tab and prm stay writeable although cached (nothing writes them): Numba's dispatcher takes
+    # read-only arrays more slowly
+    return _Rule(tab, prm, clip)
 
 
 def _shear(tau_max: np.ndarray, j: np.ndarray, K: float) -> np.ndarray:
@@ -184,17 +185,6 @@ def _angles(z, s, r, c1, c2, rear_ratio):
     theta_m = np.clip(c1 + c2 * s, _RATIO_MIN, _RATIO_MAX) * theta_f
     return cos_f, theta_f, theta_m, theta_r
 
-
-def _rim_sums(cos_t, sin_t, wts, sigma, tau, r, b):
-    """(F_t, F_n, T) from stresses at quadrature nodes, cos/sin given (for :func:`rim_wrench`)."""
-    ws, wt = wts * sigma, wts * tau
-    rb = r * b
-    F_t = rb * (np.vecdot(wt, cos_t) - np.vecdot(ws, sin_t))
-    F_n = rb * (np.vecdot(ws, cos_t) + np.vecdot(wt, sin_t))
-    T = rb * r * wt.sum(-1)
-    return F_t, F_n, T
-
-
 def rim_wrench(theta, weights, sigma, tau, r, b):
     """Resultants of rim stresses sampled at quadrature nodes.
 
@@ -206,459 +196,29 @@ def rim_wrench(theta, weights, sigma, tau, r, b):
     (θ from the downward vertical, positive forward; F_t along t, F_n along n, T the resistive
     torque about the axle, i.e. the soil moment on the wheel about l is −T).
     """
-    theta = np.asarray(theta, dtype=float)
     sigma = np.asarray(sigma, dtype=float)
     tau = np.asarray(tau, dtype=float)
+    theta = np.broadcast_to(np.asarray(theta, dtype=float), sigma.shape)
     weights = np.broadcast_to(np.asarray(weights, dtype=float), sigma.shape)
-    theta = np.broadcast_to(theta, sigma.shape)
     r = np.asarray(r, dtype=float)
     b = np.asarray(b, dtype=float)
-    return _rim_sums(np.cos(theta), np.sin(theta), weights, sigma, tau, r, b)
-
-
-# rows: I[σ,cos], I[σ,sin], I[σ,1], I[τ,cos], I[τ,sin], I[τ,1]  →  columns (÷ r b)
-#   F_tau = ∫τ cos θ (shear thrust), F_c = ∫σ sin θ (compaction resistance), F_n, T/r = ∫τ
-_RESULTANTS = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0],
-                        [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-_RESULTANTS.flags.writeable = False
-
-
-def _kernel(z, s, r, b, tan_beta, R: _Rule, lateral: bool, bulldozing: bool, gravity: float,
-            keep_nodes: bool = False, stacked: bool = False) -> dict[str, np.ndarray]:
-    """Wong–Reece resultants for 1-D arrays of equal length m (rows), z ≥ 0, s in [−1, 1].
-
-    Returns F_t = F_tau − F_c, its shear and compaction parts F_tau = r b ∫τ cos θ dθ and
-    F_c = r b ∫σ sin θ dθ, F_l, F_n, T, dFl_dtb (∂F_l/∂tan β, analytic) and θ_f, θ_m (m,).  All rows are
-    integrated at once on the split Gauss–Legendre rule; no loop over rows or nodes.  Written for
-    speed (the dynamic law calls it every step): NumPy's cost here is per call, not per element,
-    so the work is arranged in few calls, and all integrals are one batched matrix product
-    A @ Bᵀ with A = w·[σ, τ, (c + σ tanφ), R_b·arm] and B = [cos θ, sin θ, 1, e_y, ∂e_y] over the
-    nodes (the bracketed rows only when lateral / bulldozing).
-    """
-    nq = R.nq
-    m = z.shape[0]
-    k = 2 * nq
-    cos_f = 1.0 - z / r
-    np.maximum(cos_f, 0.0, out=cos_f)           # θ_f ≤ π/2: beyond z = r Wong–Reece has no meaning
-    theta_f = np.arccos(cos_f)
-    a = R.c1 + R.c2 * s
-    if R.clip_ratio:
-        a = np.clip(a, _RATIO_MIN, _RATIO_MAX)
-    tf, ac = theta_f[:, None], a[:, None]
-    theta = tf * (R.P + ac * R.Q)               # (m, 2nq): rear branch, then front branch
-    wts = tf * (R.Wp + ac * R.Wq)
-    lat = lateral or bulldozing
-    B = np.empty((m, 5 if lat else 3, k))       # cos θ, sin θ, 1, [e_y, ∂e_y]
-    cos_t = np.cos(theta, out=B[:, 0])
-    sin_t = np.sin(theta, out=B[:, 1])
-    B[:, 2] = 1.0
-    i_b = 3 if lateral else 2                   # row of R_b·arm in A
-    A = np.empty((m, 2 + lateral + bulldozing, k))  # σ, τ, [c + σ tanφ], [R_b·arm]; × w below
-    if R.n1 != 0.0:
-        n = R.n0 + R.n1 * s
-        n_col = n[:, None]
-    else:
-        n = n_col = R.n0
-    kk = r ** n * (R.k_c / b + R.k_phi)
-    X = cos_t[:, nq:] - cos_f[:, None]
-    np.maximum(X, 0.0, out=X)                   # rounding can make it a hair negative at θ_f
-    sig_front = X if (R.n1 == 0.0 and R.n0 == 1.0) else X ** n_col   # skip pow for n = 1
-    sig_front *= kk[:, None]
-    # rear σ at node i is the front σ at node nq−1−i: the rear formula evaluates the front one at
-    # θ_f − u (θ_f − θ_m), the mirror of the front node u (GL nodes are symmetric on [0, 1])
-    sigma = np.concatenate((sig_front[:, ::-1], sig_front), axis=1, out=A[:, 0])
-    nu = 1.0 - s if s.min() >= 0.0 else _nu(s)
-    rnu = r * nu
-    sin_f = np.sin(theta_f)
-    dth = tf - theta                            # θ_f − θ ≥ 0
-    j = dth * r[:, None]
-    j -= rnu[:, None] * (sin_f[:, None] - sin_t)
-    tau_max = np.multiply(sigma, R.tan_phi, out=A[:, 2] if lateral else None)
-    tau_max += R.c
-    e = np.abs(j)
-    e *= -R.inv_K
-    np.expm1(e, out=e)
-    np.copysign(e, j, out=e)                    # sign(j) (1 − exp(−|j|/K))
-    tau = np.multiply(e, tau_max, out=A[:, 1])
-    if lat:
-        # e_y = exp(−|j_y|/K_y) − 1 = −(mobilisation), |j_y|/K_y = a_y (θ_f − θ)
-        a_y = np.abs(rnu * tan_beta) * (-R.inv_K_y)
-        ey = np.multiply(dth, a_y[:, None], out=B[:, 3])
-        np.expm1(ey, out=ey)
-        np.multiply(ey + 1.0, dth, out=B[:, 4])  # ∂(mobilisation)/∂|tan β| ÷ (|rν|/K_y)
-    if bulldozing:
-        hh = cos_t - cos_f[:, None]
-        np.maximum(hh, 0.0, out=hh)
-        hh *= r[:, None]                        # depth of the rim point at θ
-        R_b = hh * (R.D2 * 0.5 * R.rho * gravity)
-        R_b += R.c
-        R_b *= hh
-        R_b *= R.D1                             # D1 (c h + D2 γ h²/2)
-        np.multiply(R_b, r[:, None] - hh * cos_t, out=A[:, i_b])  # × (r − h cos θ), Ishigami 2007
-    if keep_nodes:
-        nodes = dict(theta=theta, weights=wts, sigma=sigma.copy(), tau=tau.copy())
-    A *= wts[:, None, :]
-    I = A @ B.transpose(0, 2, 1)                # (m, rows of A, rows of B): Σ_nodes w a_i b_j
+    cos_t, sin_t = np.cos(theta), np.sin(theta)
+    ws, wt = weights * sigma, weights * tau
     rb = r * b
-    if stacked:  # the dynamic law's form: one (6, m) array K = F_tau, F_c, F_l, F_n, T, dFl_dtb
-        return _kernel_stacked(I, r, rb, m, a, theta_f, tan_beta, rnu, R, lateral, bulldozing, lat)
-    # [F_tau, F_c, F_n, T] / (r b) = [Σwτcos, Σwσsin, Σwσcos + Σwτsin, r Σwτ], one small product
-    res4 = (I[:, :2, :3].reshape(m, 6) @ _RESULTANTS) * rb[:, None]
-    res4[:, 3] *= r
-    out = {"F_t": res4[:, 0] - res4[:, 1], "F_tau": res4[:, 0], "F_c": res4[:, 1],
-           "F_n": res4[:, 2], "T": res4[:, 3], "theta_f": theta_f, "theta_m": a * theta_f}
-    if lat:
-        sgn = np.sign(tan_beta)
-        scale = np.abs(rnu) * R.inv_K_y
-        # F_l = −r b Σ w τ_y with τ_y = (c + σ tanφ) sgn (mobilisation) = −(c + σ tanφ) sgn e_y
-        Il, Id = _lateral_sums(I, rb, lateral, bulldozing)
-        out["F_l"] = sgn * Il
-        out["dFl_dtb"] = -scale * Id
-    else:
-        out["F_l"] = out["dFl_dtb"] = np.zeros(m)
-    if keep_nodes:
-        out.update(nodes)
-    return out
+    F_t = rb * (np.vecdot(wt, cos_t) - np.vecdot(ws, sin_t))
+    F_n = rb * (np.vecdot(ws, cos_t) + np.vecdot(wt, sin_t))
+    T = rb * r * wt.sum(-1)
+    return F_t, F_n, T
 
 
-def _lateral_sums(I, rb, lateral: bool, bulldozing: bool):
-    """∫ of the lateral shear (× r b) plus the bulldozing resistance, and of its β-derivative."""
-    if lateral and bulldozing:
-        return rb * I[:, 2, 3] + I[:, 3, 3], rb * I[:, 2, 4] + I[:, 3, 4]
-    if lateral:
-        return rb * I[:, 2, 3], rb * I[:, 2, 4]
-    return I[:, 2, 3], I[:, 2, 4]
-
-
-# columns of (I[:, :2, :3] → 6) @ _RESULTANTS_K: F_tau, F_c, (F_l), F_n, T/r (÷ r b), F_l left 0
-_RESULTANTS_K = np.array([[0.0, 0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0],
-                          [0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0, 0.0],
-                          [0.0, 0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0]])
-_RESULTANTS_K.flags.writeable = False
-
-
-def _kernel_stacked(I, r, rb, m, a, theta_f, tan_beta, rnu, R: _Rule, lateral, bulldozing, lat):
-    """The end of :func:`_kernel` for ``stacked=True``: the same sums, packed for the law."""
-    K = np.empty((6, m))
-    np.multiply((I[:, :2, :3].reshape(m, 6) @ _RESULTANTS_K).T, rb, out=K[:5])
-    K[4] *= r
-    if lat:
-        Il, Id = _lateral_sums(I, rb, lateral, bulldozing)
-        np.multiply(np.sign(tan_beta), Il, out=K[2])
-        np.multiply(np.abs(rnu) * (-R.inv_K_y), Id, out=K[5])
-    else:
-        K[2] = 0.0
-        K[5] = 0.0
-    return {"K": K, "theta_f": theta_f, "theta_m": a * theta_f}
-
-
-def wong_reece(z, s, r, b, soil: Soil, beta=0.0, n_quad: int = N_QUAD_DEFAULT,
-               rear_ratio: float = 0.0, lateral: bool = False, bulldozing: bool = False,
-               gravity: float = 9.81, nodes: bool = False) -> dict[str, np.ndarray]:
-    """Wong–Reece wheel forces, vectorised over wheels (module docstring for the equations).
-
-    ``z`` [m] sinkage, ``s`` [-] slip ratio in [−1, 1], ``r``, ``b`` [m], ``beta`` [rad] slip angle,
-    all broadcast to (nw,); ``gravity`` [m/s²] only weighs the soil for bulldozing.  Returns a dict
-    of (nw,) arrays: ``F_t`` drawbar pull [N], ``F_l`` lateral force [N] (0 unless ``lateral`` or
-    ``bulldozing``), ``F_n`` vertical load carried [N], ``T`` resistive torque [N·m], and the angles
-    ``theta_f``, ``theta_m``, ``theta_r`` [rad].  With ``nodes`` also the quadrature nodes
-    ``theta``, ``weights`` (nw, 2 n_quad) and the stresses ``sigma``, ``tau`` [Pa] there, so that
-    ``rim_wrench(theta, weights, sigma, tau, r, b)`` reproduces F_t, F_n, T.
-    """
-    z, s, r, b, beta = np.broadcast_arrays(*(np.atleast_1d(np.asarray(a, dtype=float))
-                                             for a in (z, s, r, b, beta)))
-    n_quad = _check_kernel_args(n_quad, rear_ratio)
-    out = _kernel(np.maximum(z, 0.0), np.clip(s, -1.0, 1.0), r, b, np.tan(beta),
-                  _rule(soil, n_quad, float(rear_ratio)), bool(lateral), bool(bulldozing),
-                  float(gravity), keep_nodes=bool(nodes))
-    del out["dFl_dtb"]
-    out["theta_r"] = -float(rear_ratio) * out["theta_f"]
-    return out
-
-
-def _check_kernel_args(n_quad, rear_ratio) -> int:
-    """Checks both; returns n_quad as an int."""
-    n_quad = check_int("n_quad", n_quad, 2, 512)
-    check_range("rear_ratio", rear_ratio, 0.0, 1.0)
-    return n_quad
-
-
-def stress_distribution(theta, z, s, r, soil: Soil, rear_ratio: float = 0.0, *, b):
-    """σ(θ), τ(θ) [Pa] of Wong–Reece at angles ``theta`` [rad] (0 outside [θ_r, θ_f]).
-
-    ``theta``: (nq,) or (nw, nq); ``z``, ``s``, ``r``, ``b``: scalars or (nw,).  ``b`` (keyword) is
-    needed because the pressure modulus is k_c/b + k_φ.
-    """
-    theta = np.asarray(theta, dtype=float)
-    z, s, r, b = (np.asarray(a, dtype=float)[..., None] for a in (z, s, r, b))
-    s = np.clip(s, -1.0, 1.0)
-    cos_f, theta_f, theta_m, theta_r = _angles(np.maximum(z, 0.0), s, r, soil.c1, soil.c2, rear_ratio)
-    n = soil.n + soil.n1 * s
-    kk = r ** n * (soil.k_c / b + soil.k_phi)
-    c, tan_phi, K = soil.cohesion, math.tan(soil.friction_angle), soil.K
-    front = theta >= theta_m
-    with np.errstate(invalid="ignore", divide="ignore"):
-        theta_eq = np.where(front, theta,
-                            theta_f - (theta - theta_r) * (theta_f - theta_m) / (theta_m - theta_r))
-    inside = (theta >= theta_r) & (theta <= theta_f) & (theta_f > 0.0)
-    sigma = np.where(inside, kk * np.maximum(np.cos(theta_eq) - cos_f, 0.0) ** n, 0.0)
-    sin_f = np.sqrt(1.0 - cos_f * cos_f)
-    j = r * ((theta_f - theta) - _nu(s) * (sin_f - np.sin(theta)))
-    tau = np.where(inside, _shear(c + sigma * tan_phi, j, K), 0.0)
-    return sigma, tau
-
-
-# ------------------------------------------------------------------ independent reference (quad)
-def _scalar_integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity):
-    """Pointwise integrands written directly from the equations (plain math, rear formula as
-    published, no node mirroring), for scipy.integrate.quad."""
-    n = soil.n + soil.n1 * s
-    kk = r ** n * (soil.k_c / b + soil.k_phi)
-    th_f = math.acos(min(max(1.0 - z / r, 0.0), 1.0))
-    th_r = -rear_ratio * th_f
-    th_m = min(max(soil.c1 + soil.c2 * s, _RATIO_MIN), _RATIO_MAX) * th_f
-    nu = 1.0 - s if s >= 0 else 1.0 / max(1.0 + s, _SKID_MIN)
-    c, tphi = soil.cohesion, math.tan(soil.friction_angle)
-    tb = math.tan(beta)
-    phi = soil.friction_angle
-    X_c = math.pi / 4 - phi / 2
-    D1 = 1 / math.tan(X_c) + math.tan(X_c + phi)
-    D2 = 1 / math.tan(X_c) + (1 / math.tan(X_c)) ** 2 / (1 / math.tan(phi))
-
-    def sigma(t):
-        if t >= th_m:
-            arg = math.cos(t) - math.cos(th_f)
-        else:
-            arg = math.cos(th_f - (t - th_r) * (th_f - th_m) / (th_m - th_r)) - math.cos(th_f)
-        return kk * max(arg, 0.0) ** n
-
-    def shear(tmax, jj, KK):
-        return math.copysign(tmax * -math.expm1(-abs(jj) / KK), jj)
-
-    def tau(t):
-        jj = r * ((th_f - t) - nu * (math.sin(th_f) - math.sin(t)))
-        return shear(c + sigma(t) * tphi, jj, soil.K)
-
-    def tau_y(t):
-        jy = r * nu * (th_f - t) * tb
-        return shear(c + sigma(t) * tphi, jy, soil.K_y)
-
-    def bull(t):
-        hh = r * max(math.cos(t) - math.cos(th_f), 0.0)
-        R_b = D1 * (c * hh + D2 * soil.density * gravity * hh * hh / 2)
-        jy = r * nu * (th_f - t) * tb
-        return R_b * (r - hh * math.cos(t)) * -math.expm1(-abs(jy) / soil.K_y)
-
-    f = {"F_n": lambda t: r * b * (sigma(t) * math.cos(t) + tau(t) * math.sin(t)),
-         "F_t": lambda t: r * b * (tau(t) * math.cos(t) - sigma(t) * math.sin(t)),
-         "T": lambda t: r * r * b * tau(t),
-         "F_l": lambda t: -r * b * tau_y(t),
-         "F_b": lambda t: -math.copysign(1.0, tb) * bull(t) if tb != 0 else 0.0,
-         # gross magnitudes: the scale against which the error of a cancelling sum is judged
-         "abs_F_t": lambda t: r * b * (abs(tau(t) * math.cos(t)) + abs(sigma(t) * math.sin(t))),
-         "abs_F_n": lambda t: r * b * (abs(sigma(t) * math.cos(t)) + abs(tau(t) * math.sin(t))),
-         "abs_T": lambda t: r * r * b * abs(tau(t)),
-         "abs_F_l": lambda t: r * b * abs(tau_y(t)),
-         "abs_F_b": lambda t: bull(t) if tb != 0 else 0.0}
-    return f, (th_r, th_m, th_f)
-
-
-def wong_reece_reference(z: float, s: float, r: float, b: float, soil: Soil, beta: float = 0.0,
-                         rear_ratio: float = 0.0, lateral: bool = False, bulldozing: bool = False,
-                         gravity: float = 9.81, epsrel: float = 1e-10) -> dict[str, float]:
-    """The same resultants as :func:`wong_reece` for one wheel by adaptive ``quad`` on each branch.
-
-    Besides ``F_t, F_n, T, F_l`` and the angles it returns the gross magnitudes ``abs_F_t, abs_F_n,
-    abs_T, abs_F_l`` (the integrals of the absolute values of the terms): where terms cancel (T in
-    skid, F_t near zero drawbar pull) an error is judged against them, not against the small net.
-    """
-    f, (th_r, th_m, th_f) = _scalar_integrands(float(z), float(np.clip(s, -1, 1)), float(r),
-                                               float(b), soil, float(beta), rear_ratio, gravity)
-
-    def q(g, epsabs=0.0):
-        if th_f <= 0.0:
-            return 0.0
-        return sum(integrate.quad(g, lo, hi, epsabs=epsabs, epsrel=epsrel, limit=400)[0]
-                   for lo, hi in ((th_r, th_m), (th_m, th_f)))
-
-    # gross magnitudes first (no cancellation, pure relative tolerance); they set the absolute
-    # tolerance of the signed integrals, whose net can be ≈ 0 (T in skid, F_t at zero pull)
-    out = {k: q(f[k]) for k in ("abs_F_t", "abs_F_n", "abs_T")}
-    out["abs_F_l"] = (q(f["abs_F_l"]) if lateral else 0.0) + (q(f["abs_F_b"]) if bulldozing else 0.0)
-    for k in ("F_t", "F_n", "T"):
-        out[k] = q(f[k], epsrel * out["abs_" + k])
-    tol_l = epsrel * out["abs_F_l"]
-    out["F_l"] = (q(f["F_l"], tol_l) if lateral else 0.0) + (q(f["F_b"], tol_l) if bulldozing else 0.0)
-    out.update(theta_f=th_f, theta_m=th_m, theta_r=th_r)
-    return out
-
-
-# ------------------------------------------------------------------------------- steady state
-def steady_state(soil: Soil, r: float, b: float, W: float, slips, n_quad: int = N_QUAD_STEADY,
-                 rear_ratio: float = 0.0, beta: float = 0.0, lateral: bool = True,
-                 bulldozing: bool = False, gravity: float = 9.81, n_theta: int = 61,
-                 rtol: float = 1e-6, max_iter: int = 60) -> dict[str, np.ndarray]:
-    """Steady single wheel: for each slip find the sinkage that carries the load, F_n(z, s) = W.
-
-    All slips are solved at once: a safeguarded Newton iteration on g(u) = ln F_n(e^u) − ln W
-    (u = ln z; F_n is close to a power of z, so g is nearly linear), started from Bekker's z0, with
-    a bracket [u_lo, u_hi] kept per slip and a bisection whenever Newton leaves it.  The slope is a
-    forward difference evaluated in the same vectorised kernel call.  A slip is converged when
-    |ln F_n − ln W| ≤ ``rtol`` (1 ppm of the load; the sinkage is then within ≈ rtol/(n + ½)).
-
-    Returns (ns,) arrays ``slip, sinkage_m, drawbar_pull_N, torque_Nm, normal_load_N,
-    lateral_force_N, theta_f, theta_m, theta_r, converged`` and (ns, n_theta) distributions
-    ``theta, sigma, tau`` on a uniform grid over [θ_r, θ_f].  A load the soil cannot carry within
-    z ≤ r gives NaN rows with ``converged`` False.
-    """
-    slips = np.clip(np.atleast_1d(np.asarray(slips, dtype=float)), -1.0, 1.0)
-    check_range("r", r, 0.0, lo_open=True)
-    check_range("b", b, 0.0, lo_open=True)
-    check_range("W", W, 0.0, lo_open=True)
-    R = _rule(soil, _check_kernel_args(n_quad, rear_ratio), float(rear_ratio))
-    ns = slips.size
-    log_W = math.log(W)
-    lat = bool(lateral or bulldozing) and beta != 0.0
-    # iteration rows: z and z·e^du (slope) for every slip; the first pass adds z = r (can the soil
-    # carry W at all within Wong–Reece's range?)
-    rr, bb = np.full(3 * ns, float(r)), np.full(3 * ns, float(b))
-    ss = np.concatenate((slips, slips, slips))
-    tbs = np.full(3 * ns, math.tan(beta) if lat else 0.0)
-    z0 = min(max(bekker_static_sinkage(W, r, b, soil), 1e-6 * r), 0.5 * r) if soil.n < 3 else 0.1 * r
-    u = np.full(ns, math.log(z0))
-    u_lo = np.full(ns, math.log(1e-9 * r))
-    u_hi = np.full(ns, math.log(r))
-    du_fd = 1e-7
-    res = _kernel(np.exp(np.concatenate((u, u + du_fd, u_hi))), ss, rr, bb, tbs, R, lat and lateral,
-                  lat and bulldozing, gravity)
-    carried = res["F_n"][2 * ns:] >= W
-    m = 2 * ns
-    for _ in range(max_iter):
-        lnF = np.log(np.maximum(res["F_n"][:m], 1e-300))
-        g = lnF[:ns] - log_W
-        ok = (np.abs(g) <= rtol) | ~carried
-        if ok.all():
-            break
-        u_lo = np.where(g < 0.0, u, u_lo)
-        u_hi = np.where(g > 0.0, u, u_hi)
-        slope = (lnF[ns:] - lnF[:ns]) * (1.0 / du_fd)
-        u_new = u - g / np.where(slope > 0.0, slope, np.inf)      # slope ≤ 0: no Newton step
-        # Newton inside the bracket, else bisection (u itself is an end of the bracket now, so a
-        # zero step, from slope ≤ 0, bisects); converged slips stay put
-        u = np.where(ok, u, np.where((u_new > u_lo) & (u_new < u_hi), u_new, 0.5 * (u_lo + u_hi)))
-        res = _kernel(np.exp(np.concatenate((u, u + du_fd))), ss[:m], rr[:m], bb[:m], tbs[:m], R,
-                      lat and lateral, lat and bulldozing, gravity)
-    ok &= carried
-    z = np.where(ok, np.exp(u), np.nan)
-    res = {key: val[:ns] for key, val in res.items()}
-    res["theta_r"] = -float(rear_ratio) * res["theta_f"]
-    theta = res["theta_r"][:, None] + (res["theta_f"] - res["theta_r"])[:, None] * np.linspace(0, 1, n_theta)
-    sigma, tau = stress_distribution(theta, np.where(ok, z, 0.0), slips, float(r), soil, rear_ratio,
-                                     b=float(b))
-    nan = np.where(ok, 1.0, np.nan)
-    return {"slip": slips, "sinkage_m": z, "drawbar_pull_N": res["F_t"] * nan,
-            "torque_Nm": res["T"] * nan, "normal_load_N": res["F_n"] * nan,
-            "lateral_force_N": res["F_l"] * nan, "theta_f": res["theta_f"] * nan,
-            "theta_m": res["theta_m"] * nan, "theta_r": res["theta_r"] * nan,
-            "theta": theta * nan[:, None], "sigma": sigma * nan[:, None], "tau": tau * nan[:, None],
-            "converged": ok}
-
-
-def steady_state_reference(soil: Soil, r: float, b: float, W: float, slips, rear_ratio: float = 0.0,
-                           beta: float = 0.0, lateral: bool = True, bulldozing: bool = False,
-                           gravity: float = 9.81, epsrel: float = 1.49e-8) -> dict[str, np.ndarray]:
-    """Plain reference for :func:`steady_state`: ``quad`` integrals and ``brentq`` per slip.
-
-    SciPy's default tolerances (quad epsrel 1.49e-8 on each branch, brentq xtol 2e-12): the
-    straightforward implementation a user would write, accurate far below the 0.1 % comparison.
-
-    Slow by design (a Python loop over slips, adaptive quadrature inside a scalar root finder);
-    it shares no numerics with the fast solver, only the equations.
-    """
-    rows = []
-    for s in np.atleast_1d(np.asarray(slips, dtype=float)):
-        s = float(np.clip(s, -1.0, 1.0))
-
-        def resid(z):
-            return wong_reece_reference(z, s, r, b, soil, 0.0, rear_ratio, False, False, gravity,
-                                        epsrel)["F_n"] - W
-
-        z_lo, z_hi = 1e-9 * r, float(r)
-        if resid(z_hi) < 0.0:
-            rows.append((s, math.nan, math.nan, math.nan, math.nan, math.nan))
-            continue
-        z = optimize.brentq(resid, z_lo, z_hi)
-        o = wong_reece_reference(z, s, r, b, soil, beta, rear_ratio, lateral, bulldozing, gravity,
-                                 epsrel)
-        rows.append((s, z, o["F_t"], o["T"], o["F_n"], o["F_l"]))
-    a = np.array(rows, dtype=float).reshape(-1, 6)
-    return {"slip": a[:, 0], "sinkage_m": a[:, 1], "drawbar_pull_N": a[:, 2], "torque_Nm": a[:, 3],
-            "normal_load_N": a[:, 4], "lateral_force_N": a[:, 5]}
-
-
-# ---------------------------------------------------------------------------- Bekker closed form
-def bekker_static_sinkage(W, r, b, soil: Soil):
-    """Bekker's rigid-wheel sinkage z0 = [3W/((3 − n)(k_c + b k_φ)√D)]^(2/(2n+1)), D = 2r [m].
-
-    Valid for n < 3 (the expansion behind it); uses the soil's base exponent n.
-    """
-    n = soil.n
-    if n >= 3.0:
-        raise ParameterError("n", f"Bekker's closed-form sinkage needs n < 3, got {n!r}")
-    W, r, b = (np.asarray(a, dtype=float) for a in (W, r, b))
-    return (3.0 * W / ((3.0 - n) * (soil.k_c + b * soil.k_phi) * np.sqrt(2.0 * r))) ** (2.0 / (2.0 * n + 1.0))
-
-
-def bekker_compaction_resistance(z, b, soil: Soil):
-    """Bekker's compaction resistance R_c = b (k_c/b + k_φ) z^(n+1)/(n+1) [N] at sinkage z [m]."""
-    z, b = np.asarray(z, dtype=float), np.asarray(b, dtype=float)
-    n = soil.n
-    return b * (soil.k_c / b + soil.k_phi) * np.maximum(z, 0.0) ** (n + 1.0) / (n + 1.0)
-
-
-# ------------------------------------------------------------------------------- standstill
-def standstill_factor(speed, v0: float):
-    """C² smootherstep of x = speed/v0: 0 at rest, exactly 1 for speed ≥ v0; and its derivative.
-
-    f(x) = 10x³ − 15x⁴ + 6x⁵ on [0, 1]; returns (f, df/dspeed).
-    """
-    x = np.minimum(np.abs(speed) / v0, 1.0)
-    f = x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
-    df = 30.0 * x * x * (1.0 - x) * (1.0 - x) / v0
-    return f, df
-
-
-def _slip_jacobian(v, V, eps: float = SLIP_EPS):
-    """Derivatives of :func:`contact_laws.kinematics.slip_ratio` s(v, V = rω), and its direction.
-
-    s = (V − v) D / (D² + ε²), D = V when |V| ≥ |v| (driving) else v (skid).  With
-    q = (V − v)(ε² − D²)/(D² + ε²)²:  ∂s/∂V + ∂s/∂v = q, ∂s/∂v = q·[skid] − D/(D² + ε²); both 0
-    where s is clipped at ±1.  Returns (∂s/∂v, ∂s/∂V + ∂s/∂v, sign of D) — the last is the
-    direction of motion (+1 forwards, −1 backwards).
-    """
-    drive = np.abs(V) >= np.abs(v)
-    D = np.where(drive, V, v)
-    D2 = D * D
-    inv = 1.0 / (D2 + eps * eps)
-    ni = (V - v) * inv
-    live = np.abs(ni * D) < 1.0                  # not clipped at ±1
-    q = ni * (eps * eps - D2) * inv
-    q *= live
-    ds_dv = np.where(drive, 0.0, q) - (D * inv) * live
-    return ds_dv, q, np.copysign(1.0, D)
-
-
-# ------------------------------------------------------------------- compiled path (contact_laws._jit)
-# BekkerLaw._evaluate_numpy one wheel and one quadrature node at a time: a six-wheel step is ~45
-# tiny NumPy calls there, each costing more than its arithmetic.  Every formula mirrors a line of
-# the NumPy path in the same operation order (no FMA, no fastmath), so the two differ by round-off:
-# the node sums are accumulated in another order than the batched matrix product (forces ~1e-15
-# relative), and the forward-difference columns of G carry that round-off divided by their relative
-# step 1e-6 (tests/test_bekker_jit.py has the measured figures).
+# ------------------------------------------------------------ compiled kernels (contact_laws._jit)
+# One wheel and one quadrature node at a time, in loops that Numba compiles: as vectorised NumPy a
+# six-wheel step was ~45 tiny calls, each costing more than its arithmetic.  IEEE arithmetic (no
+# FMA, no fastmath), so a run is bit-identical from one process to the next.
 #
-# The two difference rows (z⁺ + dz, s) and (z⁺, s + ds) move every node angle θ, shear argument x
-# and front-arc depth X by a relative 1e-6 or less.  Their transcendentals are taken from the base
-# row's by exact identities with a short series for the small increment (|δ| ≤ _NEAR):
+# The law's two difference rows (z⁺ + dz, s) and (z⁺, s + ds) move every node angle θ, shear
+# argument x and front-arc depth X by a relative 1e-6 or less.  Their transcendentals are taken
+# from the base row's by exact identities with a short series for the small increment (|δ| ≤ _NEAR):
 #     cos(θ₀ + δ), sin(θ₀ + δ) by the addition theorem, cos δ − 1 and sin δ to O(δ⁶), O(δ⁷)
 #     expm1(x₀ + δ) = e₀ + (1 + e₀) expm1(δ),  e₀ = expm1(x₀), expm1(δ) to O(δ⁵)
 #     X^n = X₀^n (1 + ε)^n,  ε = (X − X₀)/X₀, binomial series to O(ε⁵)
@@ -667,25 +227,10 @@ def _slip_jacobian(v, V, eps: float = SLIP_EPS):
 # calls libm; so does X^n of the slip row when n = n0 + n1 s changes with s.
 _NEAR = 1e-4
 
-# slots of the law's constant vector ``prm`` (built once per law in BekkerLaw.__post_init__)
-_N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO, _V0, _DAMP, _DCOEF = range(16)
-_N_PRM = 16
-# rows of the extras array the compiled law fills (the NumPy path's extras, same order)
+# rows of the extras array the law kernel fills
 _EXTRAS = ("theta_f", "theta_m", "standstill_factor", "damping_coefficient", "sinkage_predicted")
 # rows of the per-node cache the base row leaves for the two difference rows
 _TH, _CT, _ST, _X, _XN, _XJ, _EJ, _XY, _EY = range(9)
-
-
-def _jit_constants(R: _Rule, standstill_speed: float, damping: float,
-                   damp_coef: float) -> tuple[np.ndarray, np.ndarray]:
-    """(tab, prm) for the compiled kernels: tab (4, 2nq) = P, Q, Wp, Wq of the rule; prm (16,)."""
-    tab = np.ascontiguousarray(np.stack((R.P, R.Q, R.Wp, R.Wq)))
-    prm = np.zeros(_N_PRM)
-    prm[[_N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO]] = (
-        R.n0, R.n1, R.k_c, R.k_phi, R.c, R.tan_phi, R.inv_K, R.inv_K_y, R.c1, R.c2, R.D1, R.D2,
-        R.rho)
-    prm[_V0], prm[_DAMP], prm[_DCOEF] = standstill_speed, damping, damp_coef
-    return tab, prm     # left writeable: Numba's dispatcher takes read-only arrays more slowly
 
 
 @_jit.njit
@@ -735,15 +280,20 @@ def _pow_near(X, X0, p0, n):
 @_jit.njit
 def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ratio, gravity, K,
                     sig_f, C, near, n_cache):
-    """One row of ``_kernel(..., stacked=True)`` with :func:`_kernel_stacked` and
-    :func:`_lateral_sums`: K[:6] = (F_tau, F_c, F_l, F_n, T, ∂F_l/∂tan β) at sinkage z [m] and
-    slip s; returns (θ_f, θ_m/θ_f, n).
+    """Wong–Reece resultants of one wheel on the split Gauss–Legendre rule (module docstring).
+
+    K[:6] = (F_tau, F_c, F_l, F_n, T, ∂F_l/∂tan β) at sinkage z ≥ 0 [m], slip s in [−1, 1], wheel
+    r, b [m] and lateral slip tan β; returns (θ_f, θ_m/θ_f, n).  F_tau = r b ∫τ cos θ dθ and
+    F_c = r b ∫σ sin θ dθ are the shear and compaction parts of F_t = F_tau − F_c; F_l carries the
+    lateral shear (``lateral``) and the bulldozing resistance (``bulldozing``), and F_l and its
+    derivative are 0 with neither.  ``tab``, ``prm``, ``clip_ratio``: the :class:`_Rule`.
 
     ``near`` False: the base row; its node values go to the cache C (9, 2nq).  ``near`` True: a
     difference row, its transcendentals taken from C (see the section comment); X^n only when
     its exponent n equals ``n_cache``, the base row's.  The front nodes nq … 2nq−1 are visited
     first (σ kept in ``sig_f``), then the rear nodes nq−1 … 0: rear node k takes σ of its
-    mirror, front node 2nq−1−k (the NumPy kernel's ``sig_front[:, ::-1]``)."""
+    mirror, front node 2nq−1−k (GL nodes are symmetric on [0, 1], and the rear formula evaluates
+    the front one at θ_f − u (θ_f − θ_m), the mirror of the front node u)."""
     nq = tab.shape[1] // 2
     cos_f = 1.0 - z / r
     if cos_f < 0.0:
@@ -842,16 +392,233 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
 
 
 @_jit.njit
+def _wong_reece_rows(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ratio, gravity,
+                     out):
+    """:func:`_wong_reece_row` for each i of the 1-D arrays z, s, r, b, tan_beta (m,): out (8, m)
+    = F_tau, F_c, F_l, F_n, T, ∂F_l/∂tan β, θ_f, θ_m."""
+    m = z.shape[0]
+    if s.shape[0] != m or r.shape[0] != m or b.shape[0] != m or tan_beta.shape[0] != m or \
+            out.shape[0] != 8 or out.shape[1] != m:
+        raise ValueError("row arrays differ in length")
+    K = np.empty(6)
+    sig_f = np.empty(tab.shape[1] // 2)
+    C = np.empty((9, tab.shape[1]))
+    for i in range(m):
+        theta_f, a, _ = _wong_reece_row(z[i], s[i], r[i], b[i], tan_beta[i], tab, prm, lateral,
+                                        bulldozing, clip_ratio, gravity, K, sig_f, C, False,
+                                        math.nan)
+        for k in range(6):
+            out[k, i] = K[k]
+        out[6, i] = theta_f
+        out[7, i] = a * theta_f
+
+
+def _rows(R: _Rule, z, s, r, b, tan_beta, lateral: bool, bulldozing: bool,
+          gravity: float) -> np.ndarray:
+    """:func:`_wong_reece_rows` on arrays of one shape (z ≥ 0, s in [−1, 1]): (8, m), m = z.size."""
+    # copies: a broadcast view, which ascontiguousarray may hand back, is not for Numba to take
+    flat = [np.array(a, dtype=float).reshape(-1) for a in (z, s, r, b, tan_beta)]
+    out = np.empty((8, flat[0].size))
+    _wong_reece_rows(*flat, R.tab, R.prm, bool(lateral), bool(bulldozing), R.clip_ratio,
+                     float(gravity), out)
+    return out
+
+
+# ------------------------------------------------------------------------------- Wong–Reece
+def wong_reece(z, s, r, b, soil: Soil, beta=0.0, n_quad: int = N_QUAD_DEFAULT,
+               rear_ratio: float = 0.0, lateral: bool = False, bulldozing: bool = False,
+               gravity: float = 9.81) -> dict[str, np.ndarray]:
+    """Wong–Reece wheel forces for arrays of wheels (module docstring for the equations).
+
+    ``z`` [m] sinkage (negative counts as 0), ``s`` [-] slip ratio (clipped to [−1, 1]), ``r``,
+    ``b`` [m], ``beta`` [rad] slip angle, broadcast together (at least 1-D); ``gravity`` [m/s²]
+    only weighs the soil for bulldozing.  Returns a dict of arrays of that shape: ``F_t`` drawbar
+    pull [N] with its shear and compaction parts ``F_tau``, ``F_c`` (F_t = F_tau − F_c), ``F_l``
+    lateral force [N] (0 unless ``lateral`` or ``bulldozing``), ``F_n`` vertical load carried [N],
+    ``T`` resistive torque [N·m], and the angles ``theta_f``, ``theta_m``, ``theta_r`` [rad].
+    Each wheel is one call of :func:`_wong_reece_row`, the kernel the dynamic law runs.
+    """
+    z, s, r, b, beta = np.broadcast_arrays(*(np.atleast_1d(np.asarray(a, dtype=float))
+                                             for a in (z, s, r, b, beta)))
+    R = _rule(soil, _check_kernel_args(n_quad, rear_ratio), float(rear_ratio))
+    K = _rows(R, np.maximum(z, 0.0), np.clip(s, -1.0, 1.0), r, b, np.tan(beta), lateral,
+              bulldozing, gravity).reshape((8,) + z.shape)
+    return {"F_t": K[0] - K[1], "F_tau": K[0], "F_c": K[1], "F_l": K[2], "F_n": K[3], "T": K[4],
+            "theta_f": K[6], "theta_m": K[7], "theta_r": -float(rear_ratio) * K[6]}
+
+
+def _check_kernel_args(n_quad, rear_ratio) -> int:
+    """Checks both; returns n_quad as an int."""
+    n_quad = check_int("n_quad", n_quad, 2, 512)
+    check_range("rear_ratio", rear_ratio, 0.0, 1.0)
+    return n_quad
+
+
+def stress_distribution(theta, z, s, r, soil: Soil, rear_ratio: float = 0.0, *, b):
+    """σ(θ), τ(θ) [Pa] of Wong–Reece at angles ``theta`` [rad] (0 outside [θ_r, θ_f]).
+
+    ``theta``: (nq,) or (nw, nq); ``z``, ``s``, ``r``, ``b``: scalars or (nw,).  ``b`` (keyword) is
+    needed because the pressure modulus is k_c/b + k_φ.
+    """
+    theta = np.asarray(theta, dtype=float)
+    z, s, r, b = (np.asarray(a, dtype=float)[..., None] for a in (z, s, r, b))
+    s = np.clip(s, -1.0, 1.0)
+    cos_f, theta_f, theta_m, theta_r = _angles(np.maximum(z, 0.0), s, r, soil.c1, soil.c2, rear_ratio)
+    n = soil.n + soil.n1 * s
+    kk = r ** n * (soil.k_c / b + soil.k_phi)
+    c, tan_phi, K = soil.cohesion, math.tan(soil.friction_angle), soil.K
+    front = theta >= theta_m
+    with np.errstate(invalid="ignore", divide="ignore"):
+        theta_eq = np.where(front, theta,
+                            theta_f - (theta - theta_r) * (theta_f - theta_m) / (theta_m - theta_r))
+    inside = (theta >= theta_r) & (theta <= theta_f) & (theta_f > 0.0)
+    sigma = np.where(inside, kk * np.maximum(np.cos(theta_eq) - cos_f, 0.0) ** n, 0.0)
+    sin_f = np.sqrt(1.0 - cos_f * cos_f)
+    j = r * ((theta_f - theta) - _nu(s) * (sin_f - np.sin(theta)))
+    tau = np.where(inside, _shear(c + sigma * tan_phi, j, K), 0.0)
+    return sigma, tau
+
+# ------------------------------------------------------------------------------- steady state
+def steady_state(soil: Soil, r: float, b: float, W: float, slips, n_quad: int = N_QUAD_STEADY,
+                 rear_ratio: float = 0.0, beta: float = 0.0, lateral: bool = True,
+                 bulldozing: bool = False, gravity: float = 9.81, n_theta: int = 61,
+                 rtol: float = 1e-6, max_iter: int = 60) -> dict[str, np.ndarray]:
+    """Steady single wheel: for each slip find the sinkage that carries the load, F_n(z, s) = W.
+
+    All slips are solved at once: a safeguarded Newton iteration on g(u) = ln F_n(e^u) − ln W
+    (u = ln z; F_n is close to a power of z, so g is nearly linear), started from Bekker's z0, with
+    a bracket [u_lo, u_hi] kept per slip and a bisection whenever Newton leaves it.  The slope is a
+    forward difference evaluated in the same kernel call (:func:`_wong_reece_rows`).  A slip is
+    converged when |ln F_n − ln W| ≤ ``rtol`` (1 ppm of the load; the sinkage is then within
+    ≈ rtol/(n + ½)).
+
+    Returns (ns,) arrays ``slip, sinkage_m, drawbar_pull_N, torque_Nm, normal_load_N,
+    lateral_force_N, theta_f, theta_m, theta_r, converged`` and (ns, n_theta) distributions
+    ``theta, sigma, tau`` on a uniform grid over [θ_r, θ_f].  A load the soil cannot carry within
+    z ≤ r gives NaN rows with ``converged`` False.
+    """
+    slips = np.clip(np.atleast_1d(np.asarray(slips, dtype=float)), -1.0, 1.0)
+    check_range("r", r, 0.0, lo_open=True)
+    check_range("b", b, 0.0, lo_open=True)
+    check_range("W", W, 0.0, lo_open=True)
+    R = _rule(soil, _check_kernel_args(n_quad, rear_ratio), float(rear_ratio))
+    ns = slips.size
+    log_W = math.log(W)
+    lat = bool(lateral or bulldozing) and beta != 0.0
+    # iteration rows: z and z·e^du (slope) for every slip; the first pass adds z = r (can the soil
+    # carry W at all within Wong–Reece's range?)
+    rr, bb = np.full(3 * ns, float(r)), np.full(3 * ns, float(b))
+    ss = np.concatenate((slips, slips, slips))
+    tbs = np.full(3 * ns, math.tan(beta) if lat else 0.0)
+    z0 = min(max(bekker_static_sinkage(W, r, b, soil), 1e-6 * r), 0.5 * r) if soil.n < 3 else 0.1 * r
+    u = np.full(ns, math.log(z0))
+    u_lo = np.full(ns, math.log(1e-9 * r))
+    u_hi = np.full(ns, math.log(r))
+    du_fd = 1e-7
+    opts = (lat and lateral, lat and bulldozing, gravity)
+    K = _rows(R, np.exp(np.concatenate((u, u + du_fd, u_hi))), ss, rr, bb, tbs, *opts)
+    carried = K[3, 2 * ns:] >= W
+    m = 2 * ns
+    for _ in range(max_iter):
+        lnF = np.log(np.maximum(K[3, :m], 1e-300))
+        g = lnF[:ns] - log_W
+        ok = (np.abs(g) <= rtol) | ~carried
+        if ok.all():
+            break
+        u_lo = np.where(g < 0.0, u, u_lo)
+        u_hi = np.where(g > 0.0, u, u_hi)
+        slope = (lnF[ns:] - lnF[:ns]) * (1.0 / du_fd)
+        u_new = u - g / np.where(slope > 0.0, slope, np.inf)      # slope ≤ 0: no Newton step
+        # Newton inside the bracket, else bisection (u itself is an end of the bracket now, so a
+        # zero step, from slope ≤ 0, bisects); converged slips stay put
+        u = np.where(ok, u, np.where((u_new > u_lo) & (u_new < u_hi), u_new, 0.5 * (u_lo + u_hi)))
+        K = _rows(R, np.exp(np.concatenate((u, u + du_fd))), ss[:m], rr[:m], bb[:m], tbs[:m], *opts)
+    ok &= carried
+    z = np.where(ok, np.exp(u), np.nan)
+    F_tau, F_c, F_l, F_n, T, _, theta_f, theta_m = K[:, :ns]
+    theta_r = -float(rear_ratio) * theta_f
+    theta = theta_r[:, None] + (theta_f - theta_r)[:, None] * np.linspace(0, 1, n_theta)
+    sigma, tau = stress_distribution(theta, np.where(ok, z, 0.0), slips, float(r), soil, rear_ratio,
+                                     b=float(b))
+    nan = np.where(ok, 1.0, np.nan)
+    return {"slip": slips, "sinkage_m": z, "drawbar_pull_N": (F_tau - F_c) * nan,
+            "torque_Nm": T * nan, "normal_load_N": F_n * nan, "lateral_force_N": F_l * nan,
+            "theta_f": theta_f * nan, "theta_m": theta_m * nan, "theta_r": theta_r * nan,
+            "theta": theta * nan[:, None], "sigma": sigma * nan[:, None], "tau": tau * nan[:, None],
+            "converged": ok}
+
+
+# ---------------------------------------------------------------------------- Bekker closed form
+def bekker_static_sinkage(W, r, b, soil: Soil):
+    """Bekker's rigid-wheel sinkage z0 = [3W/((3 − n)(k_c + b k_φ)√D)]^(2/(2n+1)), D = 2r [m].
+
+    Valid for n < 3 (the expansion behind it); uses the soil's base exponent n.
+    """
+    n = soil.n
+    if n >= 3.0:
+        raise ParameterError("n", f"Bekker's closed-form sinkage needs n < 3, got {n!r}")
+    W, r, b = (np.asarray(a, dtype=float) for a in (W, r, b))
+    return (3.0 * W / ((3.0 - n) * (soil.k_c + b * soil.k_phi) * np.sqrt(2.0 * r))) ** (2.0 / (2.0 * n + 1.0))
+
+
+def bekker_compaction_resistance(z, b, soil: Soil):
+    """Bekker's compaction resistance R_c = b (k_c/b + k_φ) z^(n+1)/(n+1) [N] at sinkage z [m]."""
+    z, b = np.asarray(z, dtype=float), np.asarray(b, dtype=float)
+    n = soil.n
+    return b * (soil.k_c / b + soil.k_phi) * np.maximum(z, 0.0) ** (n + 1.0) / (n + 1.0)
+
+
+# ------------------------------------------------------------------- standstill, slip derivatives
+@_jit.njit
 def _standstill_scalar(speed, v0):
-    """:func:`standstill_factor` of one speed: (f, df/dspeed)."""
+    """C² smootherstep of x = |speed|/v0: 0 at rest, exactly 1 for |speed| ≥ v0; and its slope.
+
+    f(x) = 10x³ − 15x⁴ + 6x⁵ on [0, 1]; returns (f, df/d|speed|)."""
     x = min(abs(speed) / v0, 1.0)
     return x * x * x * (10.0 + x * (-15.0 + 6.0 * x)), 30.0 * x * x * (1.0 - x) * (1.0 - x) / v0
 
 
 @_jit.njit
+def _standstill_many(speed, v0, f, df):
+    for i in range(speed.shape[0]):
+        f[i], df[i] = _standstill_scalar(speed[i], v0)
+
+
+def standstill_factor(speed, v0: float):
+    """The law's standstill factor of each ``speed`` [m/s] (any shape) and its derivative: (f, df).
+
+    C² smootherstep of x = |speed|/v0: f = 10x³ − 15x⁴ + 6x⁵ on [0, 1], 0 at rest and exactly 1
+    for |speed| ≥ v0; df = df/d|speed| (:func:`_standstill_scalar`, what the law kernel runs)."""
+    speed = np.asarray(speed, dtype=float)
+    flat = np.array(speed).reshape(-1)
+    f, df = np.empty(flat.size), np.empty(flat.size)
+    _standstill_many(flat, float(v0), f, df)
+    return f.reshape(speed.shape), df.reshape(speed.shape)
+
+
+@_jit.njit
+def _slip_derivatives(v, V):
+    """Derivatives of :func:`contact_laws.kinematics.slip_ratio` s(v, V = rω), and its direction.
+
+    s = (V − v) D / (D² + ε²), D = V when |V| ≥ |v| (driving) else v (skid).  With
+    q = (V − v)(ε² − D²)/(D² + ε²)²:  ∂s/∂V + ∂s/∂v = q, ∂s/∂v = q·[skid] − D/(D² + ε²); both 0
+    where s is clipped at ±1.  Returns (∂s/∂v, ∂s/∂V + ∂s/∂v, sign of D) — the last is the
+    direction of motion (+1 forwards, −1 backwards)."""
+    eps2 = SLIP_EPS * SLIP_EPS
+    drive = abs(V) >= abs(v)
+    D = V if drive else v
+    inv = 1.0 / (D * D + eps2)
+    ni = (V - v) * inv
+    live = 1.0 if abs(ni * D) < 1.0 else 0.0            # not clipped at ±1
+    q = ni * (eps2 - D * D) * inv * live
+    s_v = (0.0 if drive else q) - (D * inv) * live
+    return s_v, q, math.copysign(1.0, D)
+
+
+@_jit.njit
 def _law_rows(Kd, a_tau, a_c, r, O):
     """F_t = a_tau F_tau + a_c F_c, F_l, F_n, M_l = r F_t − a_tau T for the value, ∂/∂z and ∂/∂s
-    rows of Kd (3, 5) into O (3, 4) (the NumPy path's O)."""
+    rows of Kd (3, 5) into O (3, 4)."""
     for m in range(3):
         O[m, 0] = Kd[m, 0] * a_tau + Kd[m, 1] * a_c
         O[m, 1] = Kd[m, 2]
@@ -862,8 +629,8 @@ def _law_rows(Kd, a_tau, a_c, r, O):
 @_jit.njit
 def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm, lateral,
                        bulldozing, clip_ratio, lam, G, ext):
-    """Compiled :meth:`BekkerLaw._evaluate_numpy`: lam (nw, 6), G (nw, 6, 6) and the extras rows
-    ext (5, nw) of ``_EXTRAS``, all written (wheel by wheel, the NumPy path's formulas)."""
+    """:meth:`BekkerLaw.evaluate` (its docstring has the equations): lam (nw, 6), G (nw, 6, 6) and
+    the extras rows ext (5, nw) of ``_EXTRAS``, all written, wheel by wheel."""
     nw = z.shape[0]
     # no bounds checks below: check the shapes once (the arrays may differ in layout)
     if r.shape[0] != nw or b.shape[0] != nw or slip.shape[0] != nw or v_x.shape[0] != nw or \
@@ -893,17 +660,8 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
         z_p = max(zi - h * v_n, 0.0)                     # predicted end-of-step sinkage
         c_z = prm[_DAMP] + c_zk * math.sqrt(ri) * (prm[_KC] + bi * prm[_KPHI]) * \
             _pow_scalar(zi, prm[_N0])                    # damping_coefficient
-        # _slip_jacobian: ∂s/∂v, ∂s/∂V + ∂s/∂v (both 0 where s is clipped) and the direction d
-        drive = abs(V) >= abs(vx)
-        D = V if drive else vx
-        inv = 1.0 / (D * D + eps2)
-        ni = (V - vx) * inv
-        live = 1.0 if abs(ni * D) < 1.0 else 0.0
-        q = ni * (eps2 - D * D) * inv * live
-        s_v = (0.0 if drive else q) - (D * inv) * live
-        d = math.copysign(1.0, D)
-        # standstill factors and their derivatives (exactly 1 and 0 at or above v0, which is
-        # the NumPy path's "moving" branch)
+        s_v, q, d = _slip_derivatives(vx, V)             # ∂s/∂v, ∂s/∂V + ∂s/∂v, direction
+        # standstill factors and their derivatives (exactly 1 and 0 at or above v0)
         speed = math.sqrt(vx * vx + V * V)
         f, df = _standstill_scalar(speed, v0)
         gx, dg = _standstill_scalar(vx, v0)
@@ -963,15 +721,15 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
             G[i, 2, :] = 0.0
         lam[i, 0], lam[i, 1], lam[i, 4] = O[0, 0], O[0, 1], O[0, 3]
 
-
 # ------------------------------------------------------------------------------------ the law
 @register("bekker")
 @dataclass(frozen=True)
 class BekkerLaw(ContactLaw):
     r"""Bekker/Wong–Reece soil law for dynamics (DESIGN §5.4).
 
-    Forces.  Per wheel in contact, with the slip ratio s of the problem, the kernel
-    :func:`wong_reece` is evaluated at the predicted end-of-step sinkage ``z⁺ = max(z − h v_n, 0)``
+    Forces.  Per wheel in contact, with the slip ratio s of the problem, the Wong–Reece kernel
+    (:func:`_wong_reece_row`, what :func:`wong_reece` returns) is evaluated at the predicted
+    end-of-step sinkage ``z⁺ = max(z − h v_n, 0)``
     (v_n < 0 when sinking).  This is the linearly implicit (Baraff–Witkin) form: the force the
     step applies, ``λ_w + G Δu_c``, is then the force at the end-of-step sinkage to first order,
     and ``G`` below is the derivative of what is returned (analytic in the kinematics, a forward
@@ -1019,8 +777,8 @@ class BekkerLaw(ContactLaw):
     Derivative G = ∂lam_w/∂u_c (rows/cols 0 v_t, 1 v_l, 2 v_n, 3 ω_t, 4 ω_l).  u_c enters through
     z⁺ (∂z⁺/∂v_n = −h), the slip s(v_x, rω) with v_x = v_t + r ω_l, the lateral slip tan β_C, the
     standstill factors and the damping.  ∂/∂z and ∂/∂s of the kernel are forward differences
-    (relative step 1e-6) evaluated in the same vectorised kernel call as the forces (three
-    stacked row sets: the rule is fixed, so the discrete integrals are smooth in z and s);
+    (steps dz = 1e-6 z⁺ + 1e-12 m and ds = 1e-6 towards the inside of [−1, 1]), two more kernel
+    rows right after the forces' (the rule is fixed, so the discrete integrals are smooth in z and s);
     ∂F_l/∂tan β is analytic in the kernel; the kinematic derivatives (slip ratio, β_C, the
     smootherstep factors) are analytic.  So G[:, 2, 2] = −(c_z + h ∂F_n/∂z), and the F_t, F_l,
     F_n and M_l rows carry their slip, lateral-slip and sinkage derivatives (tests: G equals
@@ -1064,10 +822,14 @@ class BekkerLaw(ContactLaw):
         rho = (1.0 - special.betainc(0.5, n + 1.0, a * a)) / (1.0 - a)
         object.__setattr__(self, "_damp_coef",
                            2.0 * self.damping_ratio * rho * I_n * math.sqrt(2.0 * (n + 0.5)))
-        tab, prm = _jit_constants(self._rule, float(self.standstill_speed), float(self.damping),
-                                  self._damp_coef)
-        object.__setattr__(self, "_jit_tab", tab)
+        prm = self._rule.prm.copy()          # the soil's slots, and this law's
+        prm[_V0], prm[_DAMP], prm[_DCOEF] = self.standstill_speed, self.damping, self._damp_coef
+        object.__setattr__(self, "_jit_tab", self._rule.tab)
         object.__setattr__(self, "_jit_prm", prm)
+        flags = [float(bool(self.lateral)), float(bool(self.bulldozing)), float(self._rule.clip_ratio)]
+        object.__setattr__(self, "_kernel", LawKernel(
+            bekker_evaluate, no_state_advance, MODE_EXPLICIT,
+            np.concatenate([self._jit_prm, flags]), self._jit_tab))
 
     def steady_state(self, r: float, b: float, W: float, slips, gravity: float = 9.81):
         """:func:`steady_state` with this law's soil and options (``rover-sim wheel`` asks a law
@@ -1090,141 +852,32 @@ class BekkerLaw(ContactLaw):
         return self.damping + (self._damp_coef / math.sqrt(max(gravity, 1e-12))) * np.sqrt(r) * \
             (soil.k_c + b * soil.k_phi) * z ** soil.n
 
-    def evaluate(self, problem: ContactProblem, state: Any) -> LawOutput:
-        if _jit.ENABLED:
-            return self._evaluate_compiled(problem)
-        return self._evaluate_numpy(problem)
+    def kernel(self) -> LawKernel:
+        """The compiled kernel (:class:`~contact_laws.base.LawKernel`): stateless, explicit with G."""
+        return self._kernel
 
-    def _evaluate_compiled(self, problem: ContactProblem) -> LawOutput:
-        """:meth:`_evaluate_numpy` by the compiled :func:`_bekker_law_kernel` (same results to
-        round-off; ``contact_laws._jit``)."""
+    def evaluate(self, problem: ContactProblem, state: Any) -> LawOutput:
         nw = problem.nw
-        r, b = problem.r, problem.b
-        if getattr(r, "shape", None) != (nw,) or getattr(b, "shape", None) != (nw,):
-            r, b = np.full(nw, r, dtype=float), np.full(nw, b, dtype=float)  # the usual layout
+        sc = scalars(problem)
+        r = np.ascontiguousarray(np.broadcast_to(np.asarray(problem.r, dtype=float), (nw,)))
+        b = np.ascontiguousarray(np.broadcast_to(np.asarray(problem.b, dtype=float), (nw,)))
         lam = np.empty((nw, 6))
         G = np.empty((nw, 6, 6))
         ext = np.empty((5, nw))
-        _bekker_law_kernel(float(problem.h), float(problem.gravity), r, b, problem.z, problem.u_c,
-                           problem.slip, problem.v_x, problem.omega, problem.in_contact,
+        _bekker_law_kernel(float(problem.h), float(problem.gravity), r, b, sc[SC_Z],
+                           np.ascontiguousarray(problem.u_c, dtype=float), sc[SC_SLIP], sc[SC_VX],
+                           sc[SC_OMEGA], np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
                            self._jit_tab, self._jit_prm, self.lateral, self.bulldozing,
                            self._rule.clip_ratio, lam, G, ext)
         return LawOutput(lam_w=lam, G=G, extras=dict(zip(_EXTRAS, ext)))
 
-    def _evaluate_numpy(self, problem: ContactProblem) -> LawOutput:
-        """The vectorised reference (and the fallback without Numba)."""
-        nw = problem.nw
-        h = float(problem.h)
-        g = float(problem.gravity)
-        r, b = problem.r, problem.b
-        if getattr(r, "shape", None) != (nw,) or getattr(b, "shape", None) != (nw,):
-            r = np.broadcast_to(np.asarray(r, dtype=float), (nw,))
-            b = np.broadcast_to(np.asarray(b, dtype=float), (nw,))
-        z = np.maximum(problem.z, 0.0)
-        v_n = problem.u_c[:, 2]
-        s = np.maximum(np.minimum(problem.slip, 1.0), -1.0)
-        v_x = problem.v_x
-        # lateral slip of the rim point C (u_c row 1) against the forward speed: tan β_C.  It is
-        # Ishigami's tan β = v_y/|v_x| when the wheel does not roll about t; with a roll rate ω_t
-        # the rim point's sideways motion is what shears the soil, and F_l v_l ≤ 0 then holds.
-        Dl = np.sqrt(v_x * v_x + SLIP_EPS * SLIP_EPS)   # |v_x| regularised as in slip_angle
-        v_l = problem.u_c[:, 1]
-        tb = v_l / Dl
-        V = r * problem.omega
-        on = problem.in_contact
 
-        # one kernel call on three stacked row sets: (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds)
-        X = np.empty((5, 3, nw))
-        z_p = np.maximum(z - h * v_n, 0.0)           # predicted end-of-step sinkage
-        dzs = np.empty((2, 1, nw))                   # the two difference steps dz, ds
-        dz = np.multiply(z_p, 1e-6, out=dzs[0, 0])
-        dz += 1e-12
-        ds = np.copysign(1e-6, -s, out=dzs[1, 0])    # step into [−1, 1]
-        X[0] = z_p
-        X[0, 1] += dz
-        X[1] = s
-        X[1, 2] += ds
-        X[2] = r
-        X[3] = b
-        X[4] = tb
-        X = X.reshape(5, 3 * nw)
-        res = _kernel(X[0], X[1], X[2], X[3], X[4], self._rule, self.lateral, self.bulldozing, g,
-                      stacked=True)
-        # kernel quantities K = (F_tau, F_c, F_l, F_n, T) of the three sets, and their z and s
-        # derivatives: Kd (3, 5, nw) = [K, ∂K/∂z, ∂K/∂s]
-        K = res["K"].reshape(6, 3, nw)
-        Kd = np.empty((3, 5, nw))
-        Kd[0] = K[:5, 0]
-        np.subtract(K[:5, 1:], K[:5, :1], out=Kd[1:].transpose(1, 0, 2))
-        Kd[1:] /= dzs
-
-        # kinematics: slip derivatives and direction; standstill factors
-        s_v, s_sum, d = _slip_jacobian(v_x, V)       # ∂s/∂v_t = s_v, ∂s/∂ω_l = r s_sum
-        s_wl = r * s_sum                             # (v_x = v_t + r ω_l and V = r ω_l)
-        v0 = self.standstill_speed
-        speed = np.sqrt(v_x * v_x + V * V)
-        moving = bool(speed.min() >= v0) and bool(np.abs(v_x).min() >= v0)
-        if moving:                                   # the common case: factors ±1, no derivative
-            a_tau = d
-            a_c = -np.copysign(1.0, v_x)
-        else:
-            f, df = standstill_factor(speed, v0)
-            gx, dg = standstill_factor(v_x, v0)
-            sx = np.copysign(1.0, v_x)
-            a_tau = d * f
-            a_c = -sx * gx
-            # ∂a/∂v_t and ∂a/∂ω_l (v_x = v_t + r ω_l, V = r ω_l)
-            df_q = df / np.maximum(speed, 1e-300)
-            at_vt, at_wl = d * df_q * v_x, d * df_q * r * (v_x + V)
-            ac_vt = -dg                               # ∂(−sign(v_x) g(|v_x|))/∂v_x = −g'(|v_x|)
-            ac_wl = ac_vt * r
-        c_z = self.damping_coefficient(z, r, b, g)
-
-        # lam rows F_t = a_tau F_tau + a_c F_c, F_l, F_n, M_l = r F_t − a_tau T; and their z, s
-        # derivatives (the three sets at once): O (3, 4, nw)
-        O = np.empty((3, 4, nw))
-        np.multiply(Kd[:, 0], a_tau, out=O[:, 0])
-        O[:, 0] += Kd[:, 1] * a_c
-        O[:, 1:3] = Kd[:, 2:4]
-        np.multiply(O[:, 0], r, out=O[:, 3])
-        O[:, 3] -= Kd[:, 4] * a_tau
-        O0, Oz, Os = O
-        # ∂(F_t, F_l, F_n, M_l)/∂u_c, wheel-major (nw, 4, 6); columns 0 v_t, 1 v_l, 2 v_n, 4 ω_l
-        J = np.zeros((nw, 4, 6))
-        Jt = J.transpose(1, 0, 2)                    # (4, nw, 6) view
-        np.multiply(Os, s_v, out=Jt[:, :, 0])
-        np.multiply(Os, s_wl, out=Jt[:, :, 4])
-        np.multiply(Oz, -h, out=Jt[:, :, 2])
-        Jt[2, :, 2] -= c_z
-        if not moving:
-            F_tau, F_c, T0 = Kd[0, 0], Kd[0, 1], Kd[0, 4]
-            dFt_vt = F_tau * at_vt + F_c * ac_vt
-            dFt_wl = F_tau * at_wl + F_c * ac_wl
-            Jt[0, :, 0] += dFt_vt
-            Jt[0, :, 4] += dFt_wl
-            Jt[3, :, 0] += r * dFt_vt - T0 * at_vt
-            Jt[3, :, 4] += r * dFt_wl - T0 * at_wl
-        if self.lateral or self.bulldozing:
-            # tan β_C = v_l / sqrt(v_x² + ε²): ∂/∂v_l = 1/D, ∂/∂v_x = −tan β_C v_x / D²
-            dFl_dtb = np.divide(res["K"][5, :nw], Dl, out=Jt[1, :, 1])
-            b_vx = dFl_dtb * (-tb * v_x / Dl)          # ∂F_l/∂v_x through β_C
-            Jt[1, :, 0] += b_vx
-            Jt[1, :, 4] += b_vx * r
-        F_n_out = O0[2] - c_z * v_n
-        push = on & (F_n_out > 0.0)
-        J[:, 2] *= push[:, None]                     # a clipped normal force has no derivative
-        J *= on[:, None, None]
-        O0 *= on
-        O0[2] = np.where(push, F_n_out, 0.0)
-        lam = np.zeros((nw, 6))
-        G = np.zeros((nw, 6, 6))
-        lam[:, :3] = O0[:3].T                        # the law fills F_t, F_l, F_n and M_l
-        lam[:, 4] = O0[3]
-        G[:, :3] = J[:, :3]
-        G[:, 4] = J[:, 3]
-        extras = {"theta_f": res["theta_f"][:nw], "theta_m": res["theta_m"][:nw],
-                  "standstill_factor": np.abs(a_tau), "damping_coefficient": c_z,
-                  "sinkage_predicted": z_p}
-        return LawOutput(lam_w=lam, G=G, extras=extras)
-
-
+@_jit.njit
+def bekker_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask, target, uni):
+    """``LawKernel.evaluate`` (contact_laws.base) of :class:`BekkerLaw`: :func:`_bekker_law_kernel`
+    on the step's arrays; the three switches follow the kernel's parameters in ``prm``."""
+    ext = np.empty((5, sc.shape[1]))
+    _bekker_law_kernel(h, g, r, b, sc[SC_Z], u_c, sc[SC_SLIP], sc[SC_VX], sc[SC_OMEGA], inc, tab,
+                       prm, prm[_N_PRM] != 0.0, prm[_N_PRM + 1] != 0.0, prm[_N_PRM + 2] != 0.0,
+                       lam, G, ext)
+    return 0

@@ -15,19 +15,53 @@ Slip angle (Ishigami 2007): ``β = atan2(v_l, |v_t|)``, with the same ε regular
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-SLIP_EPS = 1e-3  # m/s, speed below which the slip ratio is blended to 0
+from ._jit import njit
+from .numerics import SLIP_EPS  # m/s, speed below which the slip ratio is blended to 0
 
 
-def slip_ratio(v: np.ndarray, r_omega: np.ndarray, eps: float = SLIP_EPS) -> np.ndarray:
-    v = np.asarray(v, dtype=float)
-    r_omega = np.asarray(r_omega, dtype=float)
-    D = np.where(np.abs(r_omega) >= np.abs(v), r_omega, v)
+@njit
+def slip_ratio_1(v, r_omega, eps):
+    """The slip ratio of one wheel (the one implementation: the contact kernel calls it)."""
+    D = r_omega if abs(r_omega) >= abs(v) else v
     s = (r_omega - v) * D / (D * D + eps * eps)
-    return np.clip(s, -1.0, 1.0)
+    if s > 1.0:
+        return 1.0
+    if s < -1.0:
+        return -1.0
+    return s  # NaN stays NaN
 
 
-def slip_angle(v_t: np.ndarray, v_l: np.ndarray, eps: float = SLIP_EPS) -> np.ndarray:
-    v_t = np.asarray(v_t, dtype=float)
-    return np.arctan2(np.asarray(v_l, dtype=float), np.sqrt(v_t * v_t + eps * eps))
+@njit
+def slip_angle_1(v_t, v_l, eps):
+    """The slip angle of one wheel, rad."""
+    return math.atan2(v_l, math.sqrt(v_t * v_t + eps * eps))
+
+
+@njit
+def _slip_arrays(v, r_omega, v_l, eps, s, beta):
+    for i in range(v.shape[0]):
+        s[i] = slip_ratio_1(v[i], r_omega[i], eps)
+        beta[i] = slip_angle_1(v[i], v_l[i], eps)
+
+
+def _both(v, r_omega, v_l, eps):
+    shape = np.broadcast_shapes(np.shape(v), np.shape(r_omega), np.shape(v_l))
+    flat = [np.array(np.broadcast_to(np.asarray(a, dtype=float), shape)).ravel()
+            for a in (v, r_omega, v_l)]
+    s, beta = np.empty(flat[0].size), np.empty(flat[0].size)
+    _slip_arrays(*flat, float(eps), s, beta)
+    return s.reshape(shape), beta.reshape(shape)
+
+
+def slip_ratio(v, r_omega, eps: float = SLIP_EPS) -> np.ndarray:
+    """Wong's slip ratio (module docstring) for arrays: :func:`slip_ratio_1` element-wise."""
+    return _both(v, r_omega, 0.0, eps)[0]
+
+
+def slip_angle(v_t, v_l, eps: float = SLIP_EPS) -> np.ndarray:
+    """The slip angle (module docstring) for arrays: :func:`slip_angle_1` element-wise."""
+    return _both(v_t, 0.0, v_l, eps)[1]

@@ -34,7 +34,7 @@ def _bad_input() -> tuple[type[BaseException], ...]:
     from contact_laws.base import ParameterError
     from contact_laws.soil import SoilFileError
 
-    from .integrator import SimulationDiverged
+    from .simulator import SimulationDiverged
     from .model import ModelError
     from .scenario import ScenarioError
     from .terrain import TerrainError
@@ -122,7 +122,8 @@ def _row_work(trace, sim) -> float:
     return work
 
 
-def _summary(scn, sim, trace, wall: float, out: str | None, warm: float = 0.0) -> str:
+def _summary(scn, r, trace, wall: float, out: str | None, warm: float = 0.0) -> str:
+    sim = r.sim
     """The one-screen summary of a run: motion, slip, energy, a line per wheel, speed."""
     ch = trace.channels
     t, p = ch["time"], ch["base_position"]
@@ -143,8 +144,8 @@ def _summary(scn, sim, trace, wall: float, out: str | None, warm: float = 0.0) -
              f"  energy used   {trace.energy_J + rows_work:.2f} J (actuators {trace.energy_J:.2f} J, "
              f"prescribed motions {rows_work:.2f} J)"]
     lines += _wheel_lines(trace, late)
-    if sim.built.rig is not None:
-        lines.append(_rig_line(trace, sim.built.rig))
+    if r.rig is not None:
+        lines.append(_rig_line(trace, r.rig))
     rtf = sim_time / wall if wall > 0 else float("inf")
     lines.append(f"  wall time     {wall:.2f} s, real-time factor {rtf:.2f}")
     if warm > 1.0:
@@ -180,7 +181,7 @@ def _rig_line(trace, rig) -> str:
 
 def _check_forces(scn, sim, trace) -> None:
     """Forces far beyond the rover's weight: a blow-up the velocity check did not catch."""
-    from .integrator import SimulationDiverged
+    from .simulator import SimulationDiverged
     from .testbed import excess_message, first_excess, force_limit
 
     limit = force_limit(sim)
@@ -202,43 +203,45 @@ def _diverged(scn, exc) -> Exception:
 
 def _warm_up(sim, q0, v0) -> float:
     """Seconds of one step, discarded: the first step of a process compiles the Numba kernels (or
-    loads them from Numba's cache), which is not simulation time.  Laws never mutate their state
-    and the simulator's workspaces (Pinocchio's data, the ContactData) are refilled by every step,
-    so the run that follows is unchanged."""
+    loads them from Numba's cache), which is not simulation time.  It runs on a data of its own:
+    the run that follows is unchanged."""
     t0 = time.perf_counter()
     try:
-        sim.step(q0, v0, 0.0, sim.initial_state())
+        sim.step(sim.create_data(), q0, v0, 0.0, None)
     except Exception:  # noqa: BLE001 - the run itself reports whatever this step would raise
         pass
     return time.perf_counter() - t0
 
 
 def cmd_run(args) -> int:
-    from .integrator import SimulationDiverged
+    from .run import Progress, TraceRecorder, run
     from .scenario import build, load_scenario
-    from .simulate import simulate
+    from .simulator import SimulationDiverged
     from .trace import run_meta, write_trace
 
     scn = load_scenario(args.scenario, args.set or (), args.law)
-    sim, q0, v0 = build(scn)
+    r = build(scn)
+    sim, q0 = r.sim, r.q0
     out = None if args.no_trace else (args.output or f"{scn.name}.npz")
-    warm = _warm_up(sim, q0, v0)
+    warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
+    rec = TraceRecorder()
     t0 = time.perf_counter()
     try:
-        trace = simulate(sim, q0, v0, scn.sim.duration, scn.record_every, cb)
+        run(r, [rec] + ([Progress(cb)] if cb is not None else []))
     except SimulationDiverged as exc:
         raise _diverged(scn, exc) from None
     finally:
         close()
     wall = time.perf_counter() - t0
+    trace = rec.result()
     _check_forces(scn, sim, trace)
     if out:
         channels = dict(trace.channels)
         channels["wheel_names"] = np.array(trace.wheel_names)
         channels.update(_terrain_sample(scn, sim, q0, channels))
-        write_trace(out, channels, run_meta(scn, sim, trace))
-    print(_summary(scn, sim, trace, wall, out, warm))
+        write_trace(out, channels, run_meta(scn, r, trace))
+    print(_summary(scn, r, trace, wall, out, warm))
     return 0
 
 
@@ -271,7 +274,7 @@ def _row_note(row) -> None:
 
 
 def cmd_sweep(args) -> int:
-    from .integrator import SimulationDiverged
+    from .simulator import SimulationDiverged
     from .scenario import load_scenario
     from .testbed import EXTRA_COLUMNS, plot_sweep, sweep
 
@@ -306,7 +309,7 @@ def _soil_table(text: str) -> dict[str, Any]:
 def cmd_wheel(args) -> int:
     from contact_laws.base import get_law
 
-    from .integrator import SimulationDiverged
+    from .simulator import SimulationDiverged
     from .scenario import ScenarioError, apply_override
     from .testbed import wheel_scenario, wheel_table
 
@@ -347,8 +350,9 @@ def cmd_check(args) -> int:
     from .trace import law_params
 
     scn = load_scenario(args.scenario, args.set or (), args.law)
-    sim, q0, v0 = build(scn)
-    sim.step(q0, v0, 0.0, sim.initial_state())  # the law and the step run on this model
+    r = build(scn)
+    sim = r.sim
+    sim.step(sim.create_data(), r.q0, r.v0, 0.0, None)  # the law and the step run on this model
     m = sim.model
     soil = scn.soil.soil
     print(f"{scn.file}: ok")
@@ -363,12 +367,12 @@ def cmd_check(args) -> int:
     print(f"  sim        dt {scn.sim.dt:g} s, duration {scn.sim.duration:g} s "
           f"({scn.n_steps} steps), gravity {scn.sim.gravity:g} m/s², record every "
           f"{scn.record_every} steps")
-    for c in sim.built.commands:
+    for c in r.commands:
         print(f"  command    {c.kind:<8} {', '.join(c.joints)}  (value at t=0: {c.value(0.0):g})")
-    if sim.built.rig:
-        r = sim.built.rig
-        print(f"  test bed   carriage {r['v']:g} m/s, wheel {r['omega']:.4g} rad/s (slip {r['slip']:g}), "
-              f"load {r['load_N']:.2f} N (extra vertical force {r['extra_force_N']:+.2f} N)")
+    if r.rig:
+        rig = r.rig
+        print(f"  test bed   carriage {rig['v']:g} m/s, wheel {rig['omega']:.4g} rad/s (slip {rig['slip']:g}), "
+              f"load {rig['load_N']:.2f} N (extra vertical force {rig['extra_force_N']:+.2f} N)")
     return 0
 
 

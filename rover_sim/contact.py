@@ -18,12 +18,11 @@ forward speed of the centre is ``v_x = v_t + r ω_l``, so pure rolling is ``v_t 
 ratio and slip angle follow :mod:`contact_laws.kinematics`.  A wrench ``lam_w`` at C in C's axes
 enters the dynamics as ``A_wᵀ lam_w``.
 
-Two implementations of the same arithmetic: ``WheelContact._compute_numpy``, vectorised over the
-wheels, is the reference and the path without Numba (``ROVER_SIM_JIT=0``); the compiled kernel
-:func:`_fill` loops over wheels and Jacobian columns with scalars, used when
-``contact_laws._jit.ENABLED``.  Given q, it computes the wheel placements itself
-(:mod:`rover_sim._fk`) rather than read ``data.oMi``.  They agree to round-off (~1e-15 relative,
-tests/test_contact_jit.py).
+One implementation: the compiled kernel :func:`_fill` (Numba; with ``ROVER_SIM_JIT=0`` the same
+function runs interpreted) loops over wheels and Jacobian columns with scalars.  Given q it
+computes the wheel placements itself (:mod:`rover_sim._fk`) rather than read ``data.oMi``.  The
+oracles in ``tests/test_contact.py`` check it against finite differences of the contact point's
+motion and against Pinocchio's own frame Jacobians and placements.
 """
 from __future__ import annotations
 
@@ -34,9 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contact_laws import _jit
 from contact_laws._jit import njit
-from contact_laws.kinematics import SLIP_EPS
+from contact_laws.kinematics import SLIP_EPS, slip_angle_1, slip_ratio_1
+from contact_laws.numerics import AXLE_NORMAL_TOL, Q_MATCH_TOL
 
 from ._fk import (F_A, K_IV, K_KIND, N_FLOAT, N_INT, PRISMATIC, REVOLUTE, REVOLUTE_UNBOUNDED,
                   KinematicChain, UnsupportedJoint, fk_placements)
@@ -105,22 +104,6 @@ def _data_from_raw(raw: np.ndarray, nw: int, nv: int) -> ContactData:
     return cd
 
 
-def _skew(p: np.ndarray) -> np.ndarray:
-    """Batched cross-product matrices, (..., 3) -> (..., 3, 3)."""
-    S = np.zeros(p.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -p[..., 2], p[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = p[..., 2], -p[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -p[..., 1], p[..., 0]
-    return S
-
-
-# (p @ _SKEW9).reshape(..., 3, 3) is [p]× (the same entries as _skew, in one matrix product)
-_SKEW9 = _skew(np.eye(3)).reshape(3, 9)
-_SKEW9.flags.writeable = False
-_EX = np.array([1.0, 0.0, 0.0])
-_EX.flags.writeable = False
-
-
 class WheelContact:
     """Computes :class:`ContactState` for all wheels of a rover on a terrain.
 
@@ -129,15 +112,12 @@ class WheelContact:
     columns that support the body; a (nw, nv) support mask selects them, so no per-wheel
     Jacobian call is needed.
 
-    Speed (this runs every step): what does not change is prepared here (support masks, whether
-    the wheel centres sit at the joint origins and the axles along a joint-frame axis, the normal
-    of a terrain whose normal is constant: :class:`~rover_sim.terrain.Flat`,
-    :class:`~rover_sim.terrain.Slope`, and the compiled path's tables).  The NumPy path is a
-    fixed, short sequence of NumPy calls on (nw, ·) arrays (≈ 50 µs for six wheels); the compiled
-    path is one kernel call with q on a plane, into a :class:`ContactData` made once (≈ 2 µs for
-    the rocker–bogie's six wheels, benchmarks/bench_contact.py; a new :class:`ContactState` per
-    call costs ≈ 7 µs, most of it making its 14 arrays, hence ``out``), and reads ``data.oMi``
-    (+ ≈ 5 µs) without q.
+    Speed (this runs every step): what does not change is prepared here (support masks, the
+    normal of a terrain whose normal is constant: :class:`~rover_sim.terrain.Flat`,
+    :class:`~rover_sim.terrain.Slope`, and the kernel's tables).  On a plane with q given, one
+    kernel call fills a :class:`ContactData` made once (≈ 2 µs for the rocker–bogie's six wheels,
+    benchmarks/bench_contact.py); other terrains are asked in Python for the height and normal
+    under each wheel centre first.
     """
 
     def __init__(self, model: RoverModel, terrain: Terrain):
@@ -150,40 +130,25 @@ class WheelContact:
         self._ids = [w.joint_id for w in model.wheels]
         pm = model.pin_model
         nw, nv = len(self._ids), model.nv
-        self._support = np.zeros((nw, nv))
+        self.support = np.zeros((nw, nv))  # 1 on the columns of v that move wheel i
         for i, jid in enumerate(self._ids):
             for j in pm.supports[jid]:
                 if j > 0:
                     jm = pm.joints[j]
-                    self._support[i, jm.idx_v:jm.idx_v + jm.nv] = 1.0
-        self._support6 = np.ascontiguousarray(
-            np.broadcast_to(self._support[:, None, :], (nw, 6, nv)))
-        # constant pieces of the geometry
-        self._centre_at_joint = not np.any(self._J_p_O)
-        ax = self._J_axis
-        k = int(np.argmax(np.abs(ax[0]))) if nw else 0
-        self._axis_col = k if (nw and np.all(ax[:, k] == 1.0)
-                               and np.all(np.delete(ax, k, axis=1) == 0.0)) else None
-        self._r_col = self.r[:, None]
+                    self.support[i, jm.idx_v:jm.idx_v + jm.nv] = 1.0
+        self.support.flags.writeable = False
         self._n_const = None
-        self._H_const = None
         from .terrain import Flat, Slope
 
         if type(terrain) in (Flat, Slope):  # exact types: a subclass may override the surface
             n0 = terrain.normal(np.zeros(nw), np.zeros(nw))
             n0.flags.writeable = False
             self._n_const = n0
-        if type(terrain) is Flat:
-            H0 = terrain.height(np.zeros(nw), np.zeros(nw))
-            H0.flags.writeable = False
-            self._H_const = H0
         self._nbytes = 8 * _offsets(nw, nv)[-1] + nw  # a ContactData's buffer
-        self._compiled = False
-        if _jit.ENABLED and nw:
-            self._prepare_compiled(terrain)
+        self._prepare_tables(terrain)
 
-    def _prepare_compiled(self, terrain: Terrain) -> None:
-        """Constant tables ``ti``, ``tf`` of the compiled path (layout above :func:`_fill`)."""
+    def _prepare_tables(self, terrain: Terrain) -> None:
+        """Constant tables ``ti``, ``tf`` of the kernel (layout above :func:`_fill`)."""
         pm, nw, nv = self.model.pin_model, len(self._ids), self.model.nv
         try:
             self._chain = KinematicChain(pm, self._ids)
@@ -201,7 +166,7 @@ class WheelContact:
         for i in range(nw):
             wi, wf = ti[1 + nc + i], tf[nc + i]
             wi[WI_SLOT] = slot[i]
-            wi[WI_MASK:WI_MASK + nv] = self._support[i]
+            wi[WI_MASK:WI_MASK + nv] = self.support[i]
             wf[WF_PO:WF_PO + 3] = self._J_p_O[i]
             wf[WF_AX:WF_AX + 3] = self._J_axis[i]
             wf[WF_R] = self.r[i]
@@ -220,64 +185,57 @@ class WheelContact:
         self._ti, self._tf, self._slot = ti, tf, slot
         self._fk_plane = self._plane and self._chain is not None
         self._pd = self._Jw = None
-        self._compiled = True
 
     def _homogeneous(self, data: RoverData) -> np.ndarray:
         oMi = data.pin_data.oMi
         return np.array([oMi[jid].homogeneous for jid in self._ids])  # (nw, 4, 4), a new array
 
-    def _placements(self, data: RoverData):
-        H = self._homogeneous(data)
-        W_R_J, W_p_J = H[:, :3, :3], H[:, :3, 3]
-        if self._centre_at_joint:
-            W_p_O = W_p_J.copy()
-        else:
-            W_p_O = W_p_J + (W_R_J @ self._J_p_O[:, :, None])[:, :, 0]
-        if self._axis_col is not None:
-            axle = W_R_J[:, :, self._axis_col].copy()
-        else:
-            axle = (W_R_J @ self._J_axis[:, :, None])[:, :, 0]
-        return W_p_O, axle
-
-    def frames(self, data: RoverData):
-        """Wheel centres, axles and world-aligned Jacobians at O, after ``data.compute``."""
-        W_p_O, axle = self._placements(data)
-        Jw = data.pin_data.J
-        J_O = np.empty((len(self._ids), 6, self.model.nv))
-        J_O[:, :3] = (Jw[:3] - _skew(W_p_O) @ Jw[3:]) * self._support[:, None, :]
-        J_O[:, 3:] = Jw[3:] * self._support[:, None, :]
-        return W_p_O, axle, J_O
-
     def create_data(self) -> ContactData:
         """A new :class:`ContactData` for :meth:`compute`'s ``out`` (contents undefined)."""
         return _data_from_raw(np.empty(self._nbytes, np.uint8), len(self._ids), self.model.nv)
+
+    @property
+    def tables(self):
+        """``(ti, tf)``: the kernel's constant tables (layout above :func:`_fill`), for the step."""
+        return self._ti, self._tf
+
+    @property
+    def plane(self) -> bool:
+        """True when the terrain is a plane the kernel evaluates itself (Flat, Slope)."""
+        return self._plane
+
+    @property
+    def chain(self) -> bool:
+        """True when the wheel placements come from q (the compiled chain of :mod:`rover_sim._fk`)."""
+        return self._chain is not None
+
+    def surface_under(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Terrain normal (nw, 3) and height (nw,) under each wheel centre at q (terrains that are
+        not a plane: asked in Python before the kernel)."""
+        M = self._chain.all_placements(q)[self._slot]
+        W_p_O = M[:, :3, 3] + (M[:, :3, :3] @ self._J_p_O[:, :, None])[:, :, 0]
+        x, y = W_p_O[:, 0], W_p_O[:, 1]
+        return (np.ascontiguousarray(self.terrain.normal(x, y), dtype=float),
+                np.ascontiguousarray(self.terrain.height(x, y), dtype=float))
 
     def compute(self, data: RoverData, v: np.ndarray, q: np.ndarray | None = None,
                 out: ContactData | None = None) -> ContactState:
         """The contact quantities at the (q, v) of the last ``data.compute(q, v)``.
 
-        ``q``, optional, is that same configuration: the compiled path then computes the wheel
+        ``q``, optional, is that same configuration: the kernel then computes the wheel
         placements from it (:mod:`rover_sim._fk`) instead of reading ``data.oMi`` (≈ 4 µs of
         Python objects); a q that does not match ``data`` (checked on the wheel joints' columns of
-        ``data.J``) raises ``ValueError``.  The NumPy path ignores it.
+        ``data.J``) raises ``ValueError``.
 
         ``out``, optional, a :class:`ContactData` of this ``WheelContact``
         (:meth:`create_data`), is filled in place and returned, its arrays reused (the run
-        loop's way; the compiled path writes them directly, the NumPy path copies its result
-        into them).  Without it every call returns new arrays (a caller may keep the result)."""
+        loop's way).  Without it every call returns new arrays (a caller may keep the result)."""
         if out is None:
-            if not self._compiled:
-                return self._compute_numpy(data, v)
             out = self.create_data()
         raw = getattr(out, "_raw", None)
         if raw is None or raw.shape[0] != self._nbytes:
             raise ValueError("WheelContact.compute: out is not a ContactData of this WheelContact "
                              "(make it with create_data())")
-        if not self._compiled:
-            ref = self._compute_numpy(data, v)
-            for f in FIELDS:
-                getattr(out, f)[...] = getattr(ref, f)
-            return out
         pd = data.pin_data
         if pd is not self._pd:  # data.J is a view of Pinocchio's storage, fixed for one Data
             self._pd, self._Jw = pd, pd.J
@@ -285,14 +243,14 @@ class WheelContact:
             err = _contact_q_plane(q, v, self._Jw, self._ti, self._tf, raw)
         else:
             err = self._compute_placed(data, v, q, raw)
-        if err > _Q_TOL:
+        if err > Q_MATCH_TOL:
             raise ValueError(f"WheelContact.compute: q is not the configuration of the last "
                              f"data.compute(q, v) (wheel joint columns of data.J off by {err:.1e})")
         return out
 
     def _compute_placed(self, data: RoverData, v: np.ndarray, q, raw) -> float:
-        """Compiled geometry from placements given to the kernel: from ``_fk`` with q and a
-        compiled chain, from ``data.oMi`` otherwise; the terrain asked in Python unless a plane."""
+        """The kernel from placements given to it: from ``_fk`` with q and a compiled chain,
+        from ``data.oMi`` otherwise; the terrain asked in Python unless a plane."""
         by_slot = q is not None and self._chain is not None
         M = self._chain.all_placements(q) if by_slot else self._homogeneous(data)
         if self._plane:
@@ -306,68 +264,9 @@ class WheelContact:
         return _contact_placed(M, by_slot, n_w, H_w, self._plane, v, self._Jw, self._ti,
                                self._tf, raw)
 
-    def _compute_numpy(self, data: RoverData, v: np.ndarray) -> ContactState:
-        """The vectorised NumPy reference (and the path without Numba)."""
-        nw, nv = len(self._ids), self.model.nv
-        W_p_O, axle = self._placements(data)
-        x, y = W_p_O[:, 0], W_p_O[:, 1]
-        n = self._n_const if self._n_const is not None else self.terrain.normal(x, y)
-        # frame C = (t, l, n): t = unit(axle × n), l = n × t, as the columns of W_R_C
-        W_R_C = np.empty((nw, 3, 3))
-        t = (axle @ _SKEW9).reshape(nw, 3, 3) @ n[:, :, None]     # (nw, 3, 1)
-        norm_t = np.sqrt((t * t).sum(axis=1, keepdims=True))      # (nw, 1, 1)
-        if norm_t.min() > 1e-9:
-            t /= norm_t
-        else:  # an axle along the normal (wheel on its side) has no rolling direction; keep x
-            t = np.where(norm_t > 1e-9, t / np.maximum(norm_t, 1e-300), _EX[None, :, None])
-        W_R_C[:, :, 0:1] = t
-        W_R_C[:, :, 1:2] = (n @ _SKEW9).reshape(nw, 3, 3) @ t
-        W_R_C[:, :, 2] = n
-        W_p_C = W_p_O - self._r_col * n
-        H = self._H_const if self._H_const is not None else self.terrain.height(x, y)
-        depth = (H - W_p_C[:, 2]) * n[:, 2]                     # (S − C)·n, S above O
-        depth -= (W_p_C[:, 0] - x) * n[:, 0] + (W_p_C[:, 1] - y) * n[:, 1]
-        # A_w = blockdiag(R_Cᵀ, R_Cᵀ) [[I, −[W_p_C]×], [0, I]] Jw on the supporting columns
-        R_T = W_R_C.transpose(0, 2, 1)
-        T = np.zeros((nw, 6, 6))
-        T[:, :3, :3] = R_T
-        T[:, 3:, 3:] = R_T
-        np.matmul(R_T, (W_p_C @ _SKEW9).reshape(nw, 3, 3), out=T[:, :3, 3:])
-        T[:, :3, 3:] *= -1.0
-        A_w = T @ data.pin_data.J
-        A_w *= self._support6
-        A_w = A_w.reshape(6 * nw, nv)
-        u_c = (A_w @ v).reshape(nw, 6)
-        omega = u_c[:, 4]
-        # centre velocity in C: v_O = v_C + ω × (r n)
-        r = self.r
-        v_x = u_c[:, 0] + r * omega
-        v_y = u_c[:, 1] - r * u_c[:, 3]
-        return ContactState(
-            W_p_O=W_p_O, W_p_C=W_p_C, W_R_C=W_R_C, depth=depth, z=np.maximum(depth, 0.0),
-            in_contact=depth > 0.0, A_w=A_w, u_c=u_c, omega=omega,
-            v_x=v_x, v_y=v_y, v_z=u_c[:, 2],
-            slip=_slip_ratio(v_x, r * omega), slip_angle=_slip_angle(v_x, v_y))
 
-
-_EPS2 = SLIP_EPS * SLIP_EPS
-
-
-def _slip_ratio(v: np.ndarray, r_omega: np.ndarray) -> np.ndarray:
-    """:func:`contact_laws.kinematics.slip_ratio` (same arithmetic) for float arrays."""
-    D = np.where(np.abs(r_omega) >= np.abs(v), r_omega, v)
-    s = (r_omega - v) * D / (D * D + _EPS2)
-    return np.clip(s, -1.0, 1.0, out=s)
-
-
-def _slip_angle(v_t: np.ndarray, v_l: np.ndarray) -> np.ndarray:
-    """:func:`contact_laws.kinematics.slip_angle` (same arithmetic) for float arrays."""
-    return np.arctan2(v_l, np.sqrt(v_t * v_t + _EPS2))
-
-
-# ------------------------------------------------------------------------------ compiled path
-# The compiled path computes what _compute_numpy computes, one wheel at a time in plain loops,
-# into the uint8 buffer of a ContactData: float64 A_w (6 nw × nv), u_c (nw × 6), W_R_C (nw × 3 × 3),
+# ------------------------------------------------------------------------------ the kernel
+# The kernel computes the module docstring's quantities one wheel at a time in plain loops, into the uint8 buffer of a ContactData: float64 A_w (6 nw × nv), u_c (nw × 6), W_R_C (nw × 3 × 3),
 # W_p_O, W_p_C (nw × 3), then the per-wheel scalars in the order of _SCALARS; then in_contact,
 # nw bools.  The ContactData's fields are views of that buffer (_data_from_raw), made once.
 #
@@ -402,23 +301,21 @@ _CHECK_NONE, _CHECK_REVOLUTE, _CHECK_PRISMATIC = 0, 1, 2
 WF_PO, WF_AX, WF_R, WF_E, WF_N = 0, 3, 6, 7, 10
 # plane row of tf: normal n0, and H = z0 + gx x + gy y (m)
 WP_N0, WP_Z0, WP_GX, WP_GY = 0, 3, 4, 5
-# ‖data.J column − the one q implies‖∞ / (1 + ‖p‖∞) above this: q is not data's (round-off ~1e-15)
-_Q_TOL = 1e-9
 _NO_N = np.zeros((0, 3))
 _NO_H = np.zeros(0)
 
 
 @njit
 def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
-    """Mirrors :meth:`WheelContact._compute_numpy` wheel by wheel; returns the q-check residual.
+    """The contact quantities of every wheel (module docstring); returns the q-check residual.
 
     ``M[k, :3, :4] = [R | p]``: joint placements, the chain's rows (``WI_SLOT``) if ``by_slot``,
     else one per wheel (``data.oMi`` homogeneous matrices); ``n_w, H_w``: normal and height
     under each wheel centre, unless ``plane`` (then the plane row of ``tf``).  Per
-    wheel: O = p + R J_p_O, a = R J_axis, t = unit(a × n) (e_x if ‖a × n‖ ≤ 1e-9), l = n × t,
+    wheel: O = p + R J_p_O, a = R J_axis, t = unit(a × n) (e_x if ‖a × n‖ ≤ AXLE_NORMAL_TOL), l = n × t,
     C = O − r n, depth = (S − C)·n with S = (x_O, y_O, H); each supporting column c of
     J = [J_v; J_ω] gives A_w = [R_Cᵀ (J_v − C × J_ω); R_Cᵀ J_ω], the others 0; u_c = A_w v over
-    the supporting columns, then v_x, v_y and the slips as :func:`_slip_ratio`, :func:`_slip_angle`.
+    the supporting columns, then v_x, v_y and the slips (:mod:`contact_laws.kinematics`).
     Plain indexing throughout: an array view in the loop costs a reference count update."""
     nc, nw, nv = ti[0, 0], ti[0, 1], J.shape[1]
     o_u, o_R, o_O, o_C, o_S, _ = _offsets_jit(nw, nv)
@@ -448,7 +345,7 @@ def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
         # frame C = (t, l, n), the columns of W_R_C
         tx, ty, tz = ay * nz - az * ny, az * nx - ax * nz, ax * ny - ay * nx
         norm_t = math.sqrt(tx * tx + ty * ty + tz * tz)
-        if norm_t > 1e-9:
+        if norm_t > AXLE_NORMAL_TOL:
             tx, ty, tz = tx / norm_t, ty / norm_t, tz / norm_t
         else:  # an axle along the normal has no rolling direction; keep x
             tx, ty, tz = 1.0, 0.0, 0.0
@@ -499,13 +396,7 @@ def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
         # centre velocity in C (v_O = v_C + ω × r n) and the slips
         v_x = u0 + r * u4
         v_y = u1 - r * u3
-        r_omega = r * u4
-        D = r_omega if abs(r_omega) >= abs(v_x) else v_x
-        slip = (r_omega - v_x) * D / (D * D + _EPS2)
-        if slip > 1.0:
-            slip = 1.0
-        elif slip < -1.0:
-            slip = -1.0
+        slip = slip_ratio_1(v_x, r * u4, SLIP_EPS)
         out[o_S + i] = depth
         out[o_S + nw + i] = 0.0 if depth <= 0.0 else depth  # max(depth, 0), NaN stays NaN
         out[o_S + 2 * nw + i] = u4
@@ -513,7 +404,7 @@ def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
         out[o_S + 4 * nw + i] = v_y
         out[o_S + 5 * nw + i] = u2
         out[o_S + 6 * nw + i] = slip
-        out[o_S + 7 * nw + i] = math.atan2(v_y, math.sqrt(v_x * v_x + _EPS2))
+        out[o_S + 7 * nw + i] = slip_angle_1(v_x, v_y, SLIP_EPS)
         inc[i] = depth > 0.0
         # q check: data.J's column of the wheel joint against [p × a; a] (revolute, a = R e) or
         # [a; 0] (prismatic) from the placement

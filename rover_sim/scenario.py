@@ -727,7 +727,7 @@ def _resolve_joints(scn: Scenario, model, where: str, joints, groups) -> tuple[s
 
 
 def _schedule(c: CommandSpec):
-    from .integrator import Schedule
+    from .actuation import Schedule
 
     if c.value is not None:
         return Schedule.constant(c.value)
@@ -749,20 +749,10 @@ def rig_speeds(speed: float, slip: float, r: float) -> tuple[float, float]:
     return speed, speed * (1.0 + slip) / r
 
 
-@dataclass
-class Built:
-    """What :func:`build` returns besides the simulator: for the CLI and the test bed."""
-
-    model: Any
-    terrain: Any
-    commands: tuple
-    rig: dict[str, Any] | None = None   # test bed: joints, v, omega, load, extra force
-
-
 def _testbed_commands(scn: Scenario, model, terrain) -> tuple[list, dict]:
     import pinocchio as pin
 
-    from .integrator import JointCommand, Schedule
+    from .actuation import JointCommand, Schedule
 
     tb = scn.testbed
     names = [w.joint for w in model.wheels]
@@ -799,7 +789,7 @@ def _testbed_commands(scn: Scenario, model, terrain) -> tuple[list, dict]:
 
 
 def _commands_for(scn: Scenario, model) -> list:
-    from .integrator import JointCommand
+    from .actuation import JointCommand
 
     groups = joint_groups(model)
     cmds, named = [], set()
@@ -843,10 +833,13 @@ def _rim_gap(model, terrain, q, i: int) -> float:
 
 
 def build(scn: Scenario, slip: float | None = None):
-    """The simulator and the initial state of a scenario: ``(Simulator, q0, v0)``.
+    """The :class:`~rover_sim.run.Run` of a scenario: the simulator, the initial state, the
+    commands, the test-bed rig, the step count and the recording plan.
 
-    ``slip`` replaces ``[testbed] slip`` (the sweep).  The pieces are on ``sim.built``."""
-    from .integrator import JointCommand, Schedule, Simulator
+    ``slip`` replaces ``[testbed] slip`` (the sweep)."""
+    from .actuation import JointCommand, Schedule
+    from .run import Run
+    from .simulator import Simulator
 
     if slip is not None:
         if scn.testbed is None:
@@ -872,8 +865,7 @@ def build(scn: Scenario, slip: float | None = None):
     sim = Simulator(model, terrain, scn.law, cmds, h=scn.sim.dt, gravity=scn.sim.gravity,
                     baumgarte=scn.sim.baumgarte, v_max=scn.sim.v_max)
     q0, v0 = _initial_state(scn, model, terrain, rig)
-    sim.built = Built(model, terrain, tuple(cmds), rig)
-    return sim, q0, v0
+    return Run(sim, q0, v0, scn.n_steps, scn.record_every, 0.0, tuple(cmds), rig, scn)
 
 
 # ---------------------------------------------------------------------------------- schema

@@ -33,7 +33,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .integrator import SimulationDiverged
+from .simulator import SimulationDiverged
+from .run import run
 from .scenario import Scenario, ScenarioError, build, scenario_from_dict
 
 COLUMNS = ("slip", "sinkage_m", "drawbar_pull_N", "torque_Nm", "normal_load_N")
@@ -109,42 +110,54 @@ class _Windows:
         return True
 
 
+class SteadyState:
+    """The run-loop observer of the test bed: window means of the measured channels (sinkage,
+    drawbar pull = −λ_carriage, torque = λ_wheel, normal load) and the steadiness test of the
+    module docstring; stops the run when steady (after ``min_time``)."""
+
+    def __init__(self, r, progress: Callable[[float], None] | None = None):
+        sim, rig, tb = r.sim, r.rig, r.scenario.testbed
+        rows = sim.row_names
+        self.i_car = rows.index(f"velocity:{rig['carriage_joint']}")
+        self.i_whl = rows.index(f"velocity:{rig['wheel_joint']}")
+        self.iw = rig["wheel_index"]
+        W, rad = rig["load_N"], rig["radius"]
+        self.win = _Windows(max(1, int(round(tb.window / sim.h))),
+                            np.array([1e-4, 0.05 * W, 0.05 * W * rad, 0.05 * W]), tb.tol)
+        self.min_time, self.limit, self.h = tb.min_time, force_limit(sim), sim.h
+        self.progress = progress
+        self.steady, self.t = False, 0.0
+
+    def after_step(self, r, data) -> bool:
+        lam_rows = data.mu / self.h
+        x = np.array([data.contact.z[self.iw], -lam_rows[self.i_car], lam_rows[self.i_whl],
+                      data.lam_out[self.iw, 2]])
+        big = float(np.max(np.abs(x[1:])))
+        if not big <= self.limit:
+            raise SimulationDiverged(data.k - 1, data.t_prev,
+                                     excess_message("a test-bed force", big, self.limit))
+        self.t = data.t
+        if self.win.add(x):
+            if self.progress is not None:
+                self.progress(self.t)
+            if self.t >= self.min_time - 1e-12 and self.win.steady():
+                self.steady = True
+                return True
+        return False
+
+
 def run_to_steady(scn: Scenario, slip: float | None = None,
                   progress: Callable[[float], None] | None = None) -> SteadyRow:
     """Run the test bed of ``scn`` (at ``slip``, default its own) until steady (module doc)."""
     if scn.testbed is None:
         raise ScenarioError(scn.file, "testbed", "missing: this scenario is not a test bed")
-    sim, q, v = build(scn, slip)
-    rig, tb = sim.built.rig, scn.testbed
-    rows = sim._row_names
-    i_car = rows.index(f"velocity:{rig['carriage_joint']}")
-    i_whl = rows.index(f"velocity:{rig['wheel_joint']}")
-    iw = rig["wheel_index"]
-    W, r = rig["load_N"], rig["radius"]
-    h = sim.h
-    win = _Windows(max(1, int(round(tb.window / h))), np.array([1e-4, 0.05 * W, 0.05 * W * r, 0.05 * W]),
-                   tb.tol)
-    n_max = int(round(tb.max_time / h))
-    limit = force_limit(sim)
-    state, t, steady = sim.initial_state(), 0.0, False
-    for k in range(n_max):
-        res = sim.step(q, v, t, state)
-        sim.check(k, t, res.q, res.v, res.v_abs_max)
-        x = np.array([res.contact.z[iw], -res.lam_rows[i_car], res.lam_rows[i_whl],
-                      res.lam_applied[iw, 2]])
-        if np.max(np.abs(x[1:])) > limit:
-            raise SimulationDiverged(k, t, excess_message("a test-bed force", float(np.max(np.abs(x[1:]))),
-                                                          limit))
-        q, v, state, t = res.q, res.v, res.state, t + h
-        if win.add(x):
-            if progress is not None:
-                progress(t)
-            if t >= tb.min_time - 1e-12 and win.steady():
-                steady = True
-                break
-    m = win.means[-1] if win.means else np.full(4, np.nan)
-    return SteadyRow(rig["slip"], float(m[0]), float(m[1]), float(m[2]), float(m[3]), steady, t,
-                     rig["v"], rig["omega"])
+    r = build(scn, slip)
+    rig = r.rig
+    obs = SteadyState(r, progress)
+    run(r.with_steps(int(round(scn.testbed.max_time / r.h)) - 1), [obs])
+    m = obs.win.means[-1] if obs.win.means else np.full(4, np.nan)
+    return SteadyRow(rig["slip"], float(m[0]), float(m[1]), float(m[2]), float(m[3]), obs.steady,
+                     obs.t, rig["v"], rig["omega"])
 
 
 # ---------------------------------------------------------------------------------- sweeps
@@ -203,7 +216,7 @@ def _steady_from_solver(law, r: float, b: float, W: float, slips: Sequence[float
                         gravity: float = 9.81):
     """The law's own steady-state solver (``law.steady_state(r, b, W, slips, gravity=…)``, a
     mapping of columns), or None if it has none."""
-    fn = getattr(law, "steady_state", None)
+    fn = law.steady_state      # the optional hook of ContactLaw (None when the law has none)
     return fn(r, b, W, list(slips), gravity=gravity) if callable(fn) else None
 
 

@@ -87,7 +87,7 @@ __all__ = ["TOLERANCES", "UNITS", "REGEN_ENV", "Report", "SeriesResult", "Incomp
            "GoldenMismatch", "GoldenMissing", "compare_traces", "assert_matches_golden",
            "write_golden", "run_scenario", "thin", "load", "regenerate_requested",
            "parse_tolerances", "compare_command", "summary_numbers", "config_hash",
-           "FrozenDynamics", "LawRecorder", "record_law"]
+           "FrozenDynamics", "record_law"]
 
 #: environment variable that makes :func:`assert_matches_golden` rewrite goldens ("1", "true", "yes")
 REGEN_ENV = "ROVER_SIM_REGEN_GOLDEN"
@@ -716,15 +716,17 @@ def run_scenario(scenario: str | os.PathLike, overrides: Sequence[str] = (), law
 
     ``overrides`` are ``--set`` strings (``"sim.duration=2.0"``), ``law`` is ``--law``.
     """
+    from .run import TraceRecorder, run
     from .scenario import build, load_scenario
-    from .simulate import simulate
 
     scn = load_scenario(os.fspath(scenario), list(overrides), law)
-    sim, q0, v0 = build(scn)
-    tr = simulate(sim, q0, v0, scn.sim.duration, scn.record_every)
+    r = build(scn)
+    rec = TraceRecorder()
+    run(r, [rec])
+    tr = rec.result()
     out = dict(tr.channels)
     out["wheel_names"] = np.array(tr.wheel_names)
-    meta = run_meta(scn, sim, tr)
+    meta = run_meta(scn, r, tr)
     meta.update(overrides=list(overrides), law_override=law, schema_version=SCHEMA_VERSION)
     out["meta"] = json.loads(json.dumps(meta, default=json_default))
     return out
@@ -770,52 +772,9 @@ class FrozenDynamics:
         return self._u
 
 
-class LawRecorder:
-    """Stands in for a simulator's law (``sim.law = LawRecorder(sim.law)``) and records the law's
-    inputs and outputs of a real run: ``records`` gets ``(problem, state, u_next, lam_applied)``
-    of every ``every``-th step from time ``t_from`` on, the problem's dynamics operator (if any)
-    frozen as :class:`FrozenDynamics`.  Everything else is the wrapped law's."""
-
-    def __init__(self, law, every: int = 1, t_from: float = -np.inf):
-        self.law, self.every, self.t_from = law, int(every), float(t_from)
-        self.records: list = []
-        self._k, self._cur = 0, None
-
-    def __getattr__(self, name):
-        return getattr(self.law, name)
-
-    def evaluate(self, problem, state):
-        out = self.law.evaluate(problem, state)
-        if self._k % self.every == 0 and problem.t >= self.t_from - 1e-12:
-            dyn = problem.dyn
-            if dyn is not None:
-                dyn = FrozenDynamics(dyn.delassus().copy(), dyn.u_free().copy())
-            # the problem's arrays are the simulator's contact workspace, which the next step
-            # overwrites: the record keeps copies
-            arrays = {f.name: np.array(getattr(problem, f.name)) for f in dataclasses.fields(problem)
-                      if isinstance(getattr(problem, f.name), np.ndarray)}
-            self._cur = (dataclasses.replace(problem, dyn=dyn, **arrays), state)
-        return out
-
-    def advance(self, problem, state, u_next, lam_applied):
-        new = self.law.advance(problem, state, u_next, lam_applied)
-        if self._cur is not None:
-            self.records.append(self._cur + (u_next.copy(), lam_applied.copy()))
-            self._cur = None
-        self._k += 1
-        return new
-
-
 def record_law(sim, q: np.ndarray, v: np.ndarray, seconds: float, every: int = 1,
                t_from: float = -np.inf) -> list:
-    """Run ``sim`` from (q, v) for ``seconds`` and return :class:`LawRecorder`'s records."""
-    law = sim.law
-    sim.law = rec = LawRecorder(law, every, t_from)
-    try:
-        state, t = sim.initial_state(), 0.0
-        for k in range(int(round(seconds / sim.h))):
-            res = sim.step(q, v, t, state)
-            q, v, state, t = res.q, res.v, res.state, (k + 1) * sim.h
-    finally:
-        sim.law = law
-    return rec.records
+    """:func:`rover_sim.run.record_law`: the law's recorded inputs and outputs of a run."""
+    from .run import record_law as _record
+
+    return _record(sim, q, v, seconds, every, t_from)

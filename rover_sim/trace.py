@@ -97,9 +97,10 @@ def law_params(law) -> dict[str, Any]:
     return {f.name: getattr(law, f.name) for f in dataclasses.fields(law) if f.name != "soil"}
 
 
-def run_meta(scn, sim, trace) -> dict[str, Any]:
-    """The ``meta`` of a trace of ``scn`` run on ``sim``: what ``rover-sim run`` writes, what
+def run_meta(scn, r, trace) -> dict[str, Any]:
+    """The ``meta`` of a trace of ``scn`` run as ``r`` (its :class:`~rover_sim.run.Run`): what ``rover-sim run`` writes, what
     golden traces carry, and what playback and ``compare`` read (URDF, joints, wheels, rows)."""
+    sim = r.sim
     m = sim.model
     pm = m.pin_model
     joints = [{"name": pm.names[j], "iq": pm.joints[j].idx_q, "iv": pm.joints[j].idx_v,
@@ -112,7 +113,7 @@ def run_meta(scn, sim, trace) -> dict[str, Any]:
             "wheel_radius": [w.radius for w in m.wheels], "wheel_width": [w.width for w in m.wheels],
             "urdf": os.path.abspath(m.urdf), "floating": bool(m.floating), "joints": joints,
             "dt": sim.h, "record_every": scn.record_every, "gravity": sim.gravity,
-            "energy_J": trace.energy_J, "testbed": sim.built.rig}
+            "energy_J": trace.energy_J, "testbed": r.rig}
 
 
 def json_default(o):

@@ -1,7 +1,8 @@
 """Bekker / Wong–Reece: kernel, closed forms, steady state and the dynamic law (contact_laws.bekker).
 
 Independent checks: adaptive ``scipy.integrate.quad`` of the same integrands (the fixed
-Gauss–Legendre rule), ``quad`` + ``brentq`` (the vectorised steady-state solver), Bekker's
+Gauss–Legendre rule) and ``quad`` + ``brentq`` (the steady-state solver), both from
+tests/oracles/bekker_reference.py; Bekker's
 closed forms for the static sinkage and the compaction resistance (with the size of their known
 approximation), the time integral of the slip velocity (the shear displacement), finite
 differences of the law's own output (its derivative G), and a damped drop in a one-degree-of-freedom
@@ -21,12 +22,13 @@ from scipy import integrate, optimize, special
 
 from contact_laws import get_law, make_law
 from contact_laws.base import ContactProblem, ParameterError
-from contact_laws.bekker import (BekkerLaw, _slip_jacobian, bekker_compaction_resistance,
+from contact_laws.bekker import (BekkerLaw, _slip_derivatives, bekker_compaction_resistance,
                                  bekker_static_sinkage, rim_wrench, standstill_factor,
-                                 steady_state, steady_state_reference, stress_distribution,
-                                 wong_reece, wong_reece_reference)
+                                 steady_state, stress_distribution, wong_reece)
 from contact_laws.kinematics import slip_angle, slip_ratio
 from contact_laws.soil import PRESETS, get_soil
+
+from .oracles.bekker_reference import steady_state_reference, wong_reece_reference
 
 TOL = {
     # fixed Gauss–Legendre (default n_quad) vs adaptive quad, relative to the gross magnitude
@@ -35,7 +37,8 @@ TOL = {
     "steady_rel": 1e-3,        # steady_state vs quad + brentq (sinkage, DP, torque, load)
     "steady_floor": 1e-2,      # … forces relative to max(|ref|, floor·W) (DP and T cross zero)
     "identity_rel": 1e-9,      # exact identities evaluated with quad (compaction resistance)
-    "rounding_rel": 1e-12,     # the same arithmetic two ways (moment convention, node mirror)
+    "rounding_rel": 1e-12,     # the same arithmetic two ways (moment convention, node mirror;
+    #                            the latter relative to the gross magnitude ∫|terms|)
     # small-sinkage expansions: |ratio − 1| ≤ coef · z0/D (first order in z0/D, D = 2r)
     "circle_coef": 0.5,        # exact circular arc vs Bekker's parabola
     "peak_shift_coef": 0.8,    # Wong–Reece (s = 0, c = 0) vs the peak-shift prediction
@@ -132,22 +135,27 @@ def test_quadrature_converges_with_n_quad():
     assert errs[-1] < 1e-5
 
 
-def test_rear_branch_mirror_and_rim_wrench_reproduce_the_kernel():
-    """The kernel's rear σ (mirrored front nodes) equals the published rear formula evaluated by
-    stress_distribution, and rim_wrench of the node stresses gives the kernel's resultants."""
+def test_kernel_is_the_split_gauss_legendre_rule_of_the_published_stresses():
+    """The kernel's rear σ (mirrored front nodes) equals the published rear formula: Gauss–Legendre
+    on [θ_r, θ_m] and [θ_m, θ_f] written here, of the σ, τ of stress_distribution, summed by
+    rim_wrench, gives the kernel's resultants to rounding."""
     soil = dataclasses.replace(get_soil("lunar_nominal"), n1=0.2)
-    z, s, r, b = np.array([0.02, 0.004, 0.03]), np.array([0.3, -0.4, 0.8]), 0.15, 0.1
-    out = wong_reece(z, s, r, b, soil, rear_ratio=0.2, nodes=True)
-    sigma, tau = stress_distribution(out["theta"], z, s, r, soil, rear_ratio=0.2, b=b)
-    assert np.allclose(sigma, out["sigma"], rtol=TOL["rounding_rel"], atol=0.0)
-    assert np.allclose(tau, out["tau"], rtol=1e-9, atol=1e-9 * np.abs(tau).max())
-    F_t, F_n, T = rim_wrench(out["theta"], out["weights"], out["sigma"], out["tau"], r, b)
-    for a, key in ((F_t, "F_t"), (F_n, "F_n"), (T, "T")):
-        assert np.allclose(a, out[key], rtol=TOL["rounding_rel"], atol=0.0), key
+    z, s, r, b, nq = np.array([0.02, 0.004, 0.03]), np.array([0.3, -0.4, 0.8]), 0.15, 0.1, 8
+    out = wong_reece(z, s, r, b, soil, rear_ratio=0.2, n_quad=nq)
+    x, w = np.polynomial.legendre.leggauss(nq)
+    u, w = 0.5 * (x + 1.0), 0.5 * w
+    th_r, th_m, th_f = (out[k][:, None] for k in ("theta_r", "theta_m", "theta_f"))
+    theta = np.concatenate((th_r + (th_m - th_r) * u, th_m + (th_f - th_m) * u), axis=1)
+    weights = np.concatenate(((th_m - th_r) * w, (th_f - th_m) * w), axis=1)
+    sigma, tau = stress_distribution(theta, z, s, r, soil, rear_ratio=0.2, b=b)
+    gross = r * b * (weights * (np.abs(sigma) + np.abs(tau))).sum(axis=1)
+    F_t, F_n, T = rim_wrench(theta, weights, sigma, tau, r, b)
+    for a, key, scale in ((F_t, "F_t", gross), (F_n, "F_n", gross), (T, "T", r * gross)):
+        assert np.all(np.abs(a - out[key]) <= TOL["rounding_rel"] * scale), key
     # σ is continuous at θ_m, zero at θ_f and θ_r, maximal at θ_m
-    th = np.stack([out["theta_r"], out["theta_m"], out["theta_f"]], axis=1)
+    th = np.concatenate([th_r, th_m, th_f], axis=1)
     sig, _ = stress_distribution(th, z, s, r, soil, rear_ratio=0.2, b=b)
-    assert np.all(sig[:, 0] == 0) and np.all(sig[:, 2] == 0) and np.all(sig[:, 1] >= out["sigma"].max(axis=1))
+    assert np.all(sig[:, 0] == 0) and np.all(sig[:, 2] == 0) and np.all(sig[:, 1] >= sigma.max(axis=1))
 
 
 def test_rim_wrench_accepts_shared_nodes():
@@ -438,13 +446,60 @@ def test_G_is_the_derivative_of_lam_w(kw, speed):
     #                                     the drawbar-pull peak, slip and pull fall together)
 
 
+def _G_edge_states():
+    """Regimes at the edges of the law, each away from the kinks of lam_w (the slip's branch switch
+    |rω| = |v_x| and its clip, F_n = 0, z⁺ = 0, z = r, the ends of the standstill blend, the
+    clip of θ_m/θ_f), where central differences are the derivative."""
+    r = np.array([0.125, 0.125, 0.06, 0.25, 0.4, 0.125])
+    z = np.array([0.02, 0.03, 0.004, 0.025, 0.05, 0.02])
+    one = np.ones(6)
+    yield "skid", {}, rolling_u(0.1 * one, [-0.05, -0.2, -0.4, -0.6, -0.8, -0.9], r, v_n=-0.003), r, z
+    yield ("backwards, side slip, bulldozing", {"bulldozing": True},
+           rolling_u(-0.15 * one, [0.3, -0.3, 0.1, 0.6, -0.6, 0.2], r, v_l=0.02), r, z)
+    yield ("large slip angle, rebound", {"bulldozing": True, "rear_ratio": 0.4, "soil_name": "lete_sand"},
+           rolling_u(0.1 * one, [0.2, 0.2, 0.2, -0.2, 0.5, 0.05], r,
+                     v_l=0.1 * np.tan([1.4, -1.4, 0.8, -0.8, 1.2, 1.5])), r, z)
+    yield ("rolling about t", {}, rolling_u(0.1 * one, [0.2] * 6, r, v_l=0.01,
+                                            w_t=[0.5, -0.5, 1.0, -1.0, 0.1, 0.0]), r, z)
+    yield ("creeping (inside the standstill blend)", {"standstill_speed": 0.005},
+           rolling_u(np.array([1e-3, 2e-3, 3e-3, -2e-3, 4e-3, -1e-3]), [0.3, -0.3, 0.1, 0.5, -0.5, 0.2],
+                     r, v_l=1e-4), r, z)
+    yield ("n = n0 + n1 s, full rebound", {"rear_ratio": 1.0, "soil": {"name": "snow", "n1": 0.8}},
+           rolling_u(0.1 * one, [0.3, -0.3, 0.1, 0.6, -0.6, 0.8], r, v_l=0.01, v_n=-0.002), r, z)
+    yield ("peak ratio clipped", {"soil": {"name": "sandy_loam", "c1": 0.05, "c2": 0.3}},
+           rolling_u(0.1 * one, [-0.4, -0.6, 0.3, -0.05, 0.6, -0.3], r, v_l=0.01), r, z)
+    yield ("beyond z = r and very shallow", {"soil_name": "clayey_soil"},
+           rolling_u(0.1 * one, [0.3, -0.3, 0.6, 0.1, 0.2, -0.2], r, v_n=-0.01), r,
+           np.array([1.2, 1.5, 1e-3, 2e-4, 1e-4, 3e-3]) * r)
+
+
+@pytest.mark.interp
+@pytest.mark.parametrize("label, kw, u, r, z", list(_G_edge_states()),
+                         ids=[c[0] for c in _G_edge_states()])
+def test_G_is_the_derivative_of_lam_w_at_the_edges(label, kw, u, r, z):
+    kw = dict(kw)
+    soil_kw = kw.pop("soil", None)
+    if soil_kw:
+        soil_kw = dict(soil_kw)
+        L = BekkerLaw(soil=dataclasses.replace(get_soil(soil_kw.pop("name")), **soil_kw), **kw)
+    else:
+        L = law(**kw)
+    b = np.array([0.16, 0.16, 0.05, 0.15, 0.3, 0.16])
+    out = L.evaluate(problem_from_u(u, z, r, b, h=1e-3), None)
+    G_fd = _fd_G(L, u, z, r, b, h=1e-3)
+    scale = np.abs(G_fd).max(axis=2, keepdims=True) + 1e-12
+    err = np.abs(out.G - G_fd)
+    assert np.all(err <= TOL["G_rel"] * scale), (label, np.unravel_index(np.argmax(err / scale), err.shape),
+                                                 (err / scale).max())
+
+
 def test_slip_jacobian_matches_kinematics():
     rng = np.random.default_rng(3)
     v = rng.uniform(-0.3, 0.3, 400)
     V = rng.uniform(-0.3, 0.3, 400)
     V[:100] = rng.uniform(-3e-3, 3e-3, 100)      # near standstill, where the regularisation acts
     v[:100] = rng.uniform(-3e-3, 3e-3, 100)
-    s_v, s_sum, d = _slip_jacobian(v, V)
+    s_v, s_sum, d = np.array([_slip_derivatives(vi, Vi) for vi, Vi in zip(v, V)]).T
     e = 1e-9
     fd_v = (slip_ratio(v + e, V) - slip_ratio(v - e, V)) / (2 * e)
     fd_V = (slip_ratio(v, V + e) - slip_ratio(v, V - e)) / (2 * e)

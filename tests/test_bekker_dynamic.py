@@ -31,8 +31,10 @@ TESTBED = SCENARIOS / "single_wheel_slip_sweep.toml"
 def _rig(scn):
     from rover_sim.scenario import build
 
-    sim, _, _ = build(scn)
-    rig = sim.built.rig
+    run_ = build(scn)
+
+    sim, _, _ = run_.sim, run_.q0, run_.v0
+    rig = run_.rig
     return rig["radius"], sim.contact.b[rig["wheel_index"]], rig["load_N"]
 
 
@@ -57,10 +59,12 @@ def test_motor_torque_equals_law_torque_at_steady_state():
     scn = load_scenario(TESTBED, ["testbed.slip=0.3", "sim.duration=4.0", "record.dt=0.001"])
     from rover_sim.scenario import build
 
-    sim, q0, v0 = build(scn)
+    run_ = build(scn)
+
+    sim, q0, v0 = run_.sim, run_.q0, run_.v0
     tr = simulate(sim, q0, v0, scn.sim.duration, record_every=1)
-    iw = sim.built.rig["wheel_index"]
-    i_spin = tr.row_names.index(f"velocity:{sim.built.rig['wheel_joint']}")
+    iw = run_.rig["wheel_index"]
+    i_spin = tr.row_names.index(f"velocity:{run_.rig['wheel_joint']}")
     last = tr["time"] > 3.0
     motor = tr["row_force"][last, i_spin].mean()
     law_T = tr["wheel_torque"][last, iw].mean()
@@ -75,7 +79,9 @@ def test_resting_wheel_settles_to_solver_and_near_bekker_closed_form():
     scn = load_scenario(TESTBED, ["testbed.slip=0.0", "testbed.speed=0.0"])
     from rover_sim.scenario import build
 
-    sim, q0, v0 = build(scn)
+    run_ = build(scn)
+
+    sim, q0, v0 = run_.sim, run_.q0, run_.v0
     tr = simulate(sim, q0, v0, 3.0, record_every=10)
     r, b, W = _rig(scn)
     z_dyn = tr["wheel_sinkage"][-1, 0]
@@ -94,7 +100,9 @@ def test_rocker_bogie_drives_on_dry_sand_under_every_law(law):
                         ["sim.duration=3.0", "record.dt=0.05"], law=law)
     from rover_sim.scenario import build
 
-    sim, q0, v0 = build(scn)
+    run_ = build(scn)
+
+    sim, q0, v0 = run_.sim, run_.q0, run_.v0
     tr = simulate(sim, q0, v0, scn.sim.duration, record_every=50)
     x = tr["base_position"][:, 0]
     assert x[-1] - x[0] > 0.02, f"{law}: the rover did not drive ({x[-1] - x[0]:.4f} m)"

@@ -358,18 +358,18 @@ def test_divergence_names_step_and_time(tmp_path, capsys):
 
 
 def test_interrupt_leaves_no_file(tmp_path, capsys, monkeypatch):
-    from rover_sim import integrator
+    from rover_sim import simulator
 
-    real = integrator.Simulator.step
+    real = simulator.Simulator.advance
     calls = {"n": 0}
 
-    def step(self, *a, **k):
+    def advance(self, *a, **k):
         calls["n"] += 1
         if calls["n"] == 50:
             raise KeyboardInterrupt
         return real(self, *a, **k)
 
-    monkeypatch.setattr(integrator.Simulator, "step", step)
+    monkeypatch.setattr(simulator.Simulator, "advance", advance)
     out = tmp_path / "t.npz"
     rc, _, err = run_cli(capsys, "run", FLAT, "-o", out)
     assert rc == 130 and "interrupted" in err

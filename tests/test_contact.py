@@ -102,9 +102,7 @@ def test_contact_frame_right_handed_and_t_is_rolling_direction(name):
             # the rim point at C moves backwards (−t) under positive spin: the wheel rolls along +t
             assert cs.u_c[i, 0] < 0.0
             # the projection of the spin axis on the ground plane is l
-            data.compute(q, np.zeros(model.nv))
-            _, axle, _ = wc.frames(data)
-            a = axle[i]
+            a = model.wheel_centres(q)[1][i]   # Pinocchio's forward kinematics
             n = R[:, 2]
             a_proj = a - (a @ n) * n
             assert np.allclose(R[:, 1], a_proj / np.linalg.norm(a_proj), atol=1e-12)

@@ -40,7 +40,8 @@ def test_every_scenario_loads_and_builds(path):
     scn = load_scenario(path)
     assert scn.name == path.stem  # the name is the file's
     json.dumps(scn.as_dict())  # meta-ready
-    sim, q0, v0 = build(scn)
+    run_ = build(scn)
+    sim, q0, v0 = run_.sim, run_.q0, run_.v0
     assert q0.shape == (sim.model.nq,) and v0.shape == (sim.model.nv,)
     assert scn.description
 
@@ -198,11 +199,12 @@ def test_rig_speeds_convention():
 
 def test_testbed_load_force_and_initial_state():
     scn = load_scenario(TESTBED, ["testbed.load_N=250", "testbed.slip=0.25"])
-    sim, q0, v0 = build(scn)
-    rig = sim.built.rig
+    run_ = build(scn)
+    sim, q0, v0 = run_.sim, run_.q0, run_.v0
+    rig = run_.rig
     assert rig["own_weight_N"] == pytest.approx(16.8 * 9.81)
     assert rig["extra_force_N"] == pytest.approx(16.8 * 9.81 - 250.0)  # pushes the wheel down
-    torque = [c for c in sim.built.commands if c.kind == "torque"]
+    torque = [c for c in run_.commands if c.kind == "torque"]
     assert torque[0].joints == ("vertical_joint",) and torque[0].value(0.0) == pytest.approx(rig["extra_force_N"])
     m = sim.model
     assert v0[m.iv("carriage_joint")] == 0.1
@@ -210,7 +212,8 @@ def test_testbed_load_force_and_initial_state():
     assert q0[m.iq("vertical_joint")] == pytest.approx(0.0, abs=1e-12)  # rim touching the ground
     # a smaller wheel is lowered to touch the ground
     scn = load_scenario(TESTBED, ["model.wheel_radius=0.1", "model.wheel_width=0.2", "initial.sink=0.01"])
-    sim, q0, _ = build(scn)
+    run_ = build(scn)
+    sim, q0, _ = run_.sim, run_.q0, run_.v0
     assert sim.model.wheels[0].radius == 0.1 and sim.model.wheels[0].width == 0.2
     assert sim.contact.r[0] == 0.1
     assert q0[sim.model.iq("vertical_joint")] == pytest.approx(-0.05 - 0.01)
@@ -218,24 +221,27 @@ def test_testbed_load_force_and_initial_state():
 
 def test_slip_argument_of_build():
     scn = load_scenario(TESTBED)
-    sim, _, _ = build(scn, slip=0.5)
-    assert sim.built.rig["slip"] == 0.5 and scn.testbed.slip == 0.2  # the scenario is untouched
+    run_ = build(scn, slip=0.5)
+    sim, _, _ = run_.sim, run_.q0, run_.v0
+    assert run_.rig["slip"] == 0.5 and scn.testbed.slip == 0.2  # the scenario is untouched
     with pytest.raises(ScenarioError):
         build(scn, slip=1.2)
 
 
 def test_steering_held_unless_commanded():
-    sim, _, _ = build(load_scenario(FLAT))
-    holds = {c.joints[0]: c for c in sim.built.commands if c.kind == "hold"}
+    run_ = build(load_scenario(FLAT))
+    sim, _, _ = run_.sim, run_.q0, run_.v0
+    holds = {c.joints[0]: c for c in run_.commands if c.kind == "hold"}
     assert set(holds) == {"left_front_steer_joint", "left_rear_steer_joint",
                           "right_front_steer_joint", "right_rear_steer_joint"}
     raw = minimal(commands=[{"kind": "torque", "joints": ["left_front_steer_joint"], "value": 0.0},
                             {"kind": "hold", "joints": ["left_rear_steer_joint"], "value": 0.2}])
-    sim, _, _ = build(scenario_from_dict(raw))
-    kinds = {j: c.kind for c in sim.built.commands for j in c.joints}
+    run_ = build(scenario_from_dict(raw))
+    sim, _, _ = run_.sim, run_.q0, run_.v0
+    kinds = {j: c.kind for c in run_.commands for j in c.joints}
     assert kinds["left_front_steer_joint"] == "torque"          # left free by the scenario
     assert kinds["left_rear_steer_joint"] == "hold"
-    held = [c for c in sim.built.commands if c.joints == ("left_rear_steer_joint",)]
+    held = [c for c in run_.commands if c.joints == ("left_rear_steer_joint",)]
     assert held[0].value(0.0) == 0.2 and len(held) == 1
     assert kinds["right_front_steer_joint"] == "hold"           # the default
 
@@ -246,15 +252,17 @@ def test_joint_groups_left_right():
     assert set(g["left_wheels"]) == {"front_left_wheel_joint", "rear_left_wheel_joint"}
     assert set(g["right_wheels"]) == {"front_right_wheel_joint", "rear_right_wheel_joint"}
     assert g["steering"] == ()
-    sim, _, _ = build(load_scenario(SKID))
-    speeds = {j: c.value(10.0) for c in sim.built.commands for j in c.joints}
+    run_ = build(load_scenario(SKID))
+    sim, _, _ = run_.sim, run_.q0, run_.v0
+    speeds = {j: c.value(10.0) for c in run_.commands for j in c.joints}
     assert speeds["front_left_wheel_joint"] == 1.0 and speeds["rear_right_wheel_joint"] == 3.0
 
 
 def test_initial_pose_and_speed_on_a_slope():
     scn = load_scenario(SCN / "rocker_bogie_slope_20deg.toml",
                         ["initial.speed=0.2", "initial.x=1.0", "initial.yaw_deg=90"])
-    sim, q0, v0 = build(scn)
+    run_ = build(scn)
+    sim, q0, v0 = run_.sim, run_.q0, run_.v0
     import pinocchio as pin
     R = pin.Quaternion(q0[3:7]).matrix()
     n = np.array([-math.sin(math.radians(20)), 0.0, math.cos(math.radians(20))])

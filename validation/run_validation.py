@@ -139,7 +139,8 @@ def dyn_job(job: dict[str, Any]) -> dict[str, Any]:
                            torque_Nm=row.torque_Nm, normal_load_N=row.normal_load_N,
                            lateral_force_N=0.0, steady=bool(row.steady), time_s=row.time_s)
             else:
-                sim, q0, v0 = build(scn)
+                run_ = build(scn)
+                sim, q0, v0 = run_.sim, run_.q0, run_.v0
                 dur = job.get("duration", 3.0)
                 tr = simulate(sim, q0, v0, dur, 10)
                 late = tr["time"] >= 0.75 * dur

@@ -24,23 +24,33 @@ Status codes: 0 ok, 1 singular M̃ or Schur complement (the caller raises ``LinA
 """
 from __future__ import annotations
 
+import math
+import warnings
+
 import numpy as np
+from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from contact_laws._jit import njit
+from contact_laws.numerics import KKT_EPS_REL, KKT_EPS_FLOOR
 from contact_laws._linalg import (chol, chol_backward, chol_forward, dot, factor,  # noqa: F401
                                   fsolve, lu, lu_solve)
+
+from ._fk import N_FLOAT, N_INT, _quat, fk_placements
+from .actuation import actuate
+from .contact import _buffers, _fill, _offsets_jit
 
 # Dense factorisations and substitutions: contact_laws._linalg (shared with the coulomb law).
 
 
 @njit
 def _eps(S):
-    """1e-10 × the mean |diagonal| (≥ 1e-12): the regularisation of redundant rows."""
+    """KKT_EPS_REL × the mean |diagonal| (≥ KKT_EPS_FLOOR): the regularisation of redundant rows
+    (contact_laws.numerics)."""
     n = S.shape[0]
     d = 0.0
     for i in range(n):
         d += abs(S[i, i])
-    return 1e-10 * max(d / n, 1e-12)
+    return KKT_EPS_REL * max(d / n, KKT_EPS_FLOOR)
 
 
 @njit
@@ -404,33 +414,177 @@ def dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
     return True
 
 
-# ---------------------------------------------------------------------------------- actuation
-# One row of the actuation plan per joint an actuator or joint row touches (integrator
-# ``Simulator._actuation``): ops[k] = [kind, i_v, i_q, i_q2, row, cmd]; vals[k] = [gain, limit,
-# multiplier, value].  ``cmd_val[cmd]`` is the command's schedule value, evaluated in Python.
-OP_MIMIC, OP_HOLD, OP_SPEED, OP_TORQUE = 0, 1, 2, 3
+# ------------------------------------------------------------------------- configuration update
+# One row per joint of the model: [kind, idx_q, idx_v] (kinds of rover_sim._fk; OTHER: a joint
+# these kernels do not integrate, and then the whole update is Pinocchio's).
+JT_OTHER = -1
+
+
+def joint_table(pin_model) -> np.ndarray:
+    """The integration table of :func:`integrate_q` (row per joint); ``None`` if some joint is of
+    a kind it does not handle (the simulator then calls ``pin.integrate``)."""
+    from ._fk import _KINDS, PLANAR
+
+    rows = []
+    for j in range(1, pin_model.njoints):
+        jm = pin_model.joints[j]
+        kind = _KINDS.get(jm.shortname(), JT_OTHER)
+        if kind in (JT_OTHER, PLANAR):
+            return None
+        rows.append((kind, jm.idx_q, jm.idx_v))
+    return np.array(rows, dtype=np.int64).reshape(-1, 3)
 
 
 @njit
-def actuate(q, v, cmd_val, h, alpha, ops, vals, f, D, b_J):
-    """f, D (servo damping, implicit) and the targets b_J of the mimic and constant-hold rows."""
-    for j in range(f.shape[0]):
-        f[j] = 0.0
-        D[j] = 0.0
-    for k in range(ops.shape[0]):
-        kind, iv, iq, iq2, row, cmd = ops[k, 0], ops[k, 1], ops[k, 2], ops[k, 3], ops[k, 4], ops[k, 5]
-        if kind == OP_MIMIC:      # φ = q_j − m q_k − offset decays by (1 − α) per step
-            phi = q[iq] - vals[k, 2] * q[iq2] - vals[k, 3]
-            b_J[row] = -alpha * phi / h
-        elif kind == OP_HOLD:     # a constant position: rate 0 + α (θ* − θ)/h
-            b_J[row] = 0.0 + alpha * (vals[k, 3] - q[iq]) / h
-        elif kind == OP_SPEED:    # τ = k (ω* − v), saturated at the limit (then not implicit)
-            gain, limit = vals[k, 0], vals[k, 1]
-            tau = gain * (cmd_val[cmd] - v[iv])
-            if abs(tau) >= limit:
-                f[iv] += limit if tau > 0.0 else -limit
+def integrate_q(q, dq, jt, q_next):
+    """``q_next = q ⊕ dq``, Pinocchio's ``integrate`` (its Lie-group formulas, per joint):
+
+    - revolute, prismatic: ``q + dq``;
+    - unbounded revolute, ``q = (cos θ, sin θ)``: rotated by dq, then the first-order
+      renormalisation ``x ← x (3 − ‖x‖²)/2``;
+    - free flyer, ``q = (p, quat)`` with the twist dq = (v, ω) in the base frame:
+      ``(p, R) ← (p, R) · exp6(v, ω)``: ``p ← p + R V(ω) v``,
+      ``V(ω) = I + (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×²`` (θ = ‖ω‖), and
+      ``quat ← quat ⊗ (ω/θ sin(θ/2), cos(θ/2))``, then the same renormalisation.
+    ``tests/test_step.py`` checks it against ``pin.integrate``."""
+    for k in range(q.shape[0]):
+        q_next[k] = q[k]
+    for j in range(jt.shape[0]):
+        kind, iq, iv = jt[j, 0], jt[j, 1], jt[j, 2]
+        if kind == 1 or kind == 3:                       # REVOLUTE, PRISMATIC
+            q_next[iq] = q[iq] + dq[iv]
+        elif kind == 2:                                  # REVOLUTE_UNBOUNDED
+            c, s = math.cos(dq[iv]), math.sin(dq[iv])
+            x = c * q[iq] - s * q[iq + 1]
+            y = s * q[iq] + c * q[iq + 1]
+            f = (3.0 - (x * x + y * y)) * 0.5
+            q_next[iq], q_next[iq + 1] = x * f, y * f
+        elif kind == 0:                                  # FREE_FLYER
+            v0, v1, v2 = dq[iv], dq[iv + 1], dq[iv + 2]
+            w0, w1, w2 = dq[iv + 3], dq[iv + 4], dq[iv + 5]
+            t2 = w0 * w0 + w1 * w1 + w2 * w2
+            t = math.sqrt(t2)
+            if t < 1e-4:                                 # Taylor: error below 1e-17
+                a = 0.5 - t2 / 24.0
+                b = 1.0 / 6.0 - t2 / 120.0
+                hs = 0.5 - t2 / 48.0
+                hc = 1.0 - t2 / 8.0
             else:
-                f[iv] += tau
-                D[iv] += gain
-        else:                     # OP_TORQUE
-            f[iv] += cmd_val[cmd]
+                a = (1.0 - math.cos(t)) / t2
+                b = (t - math.sin(t)) / (t2 * t)
+                hs = math.sin(0.5 * t) / t
+                hc = math.cos(0.5 * t)
+            # V v = v + a ω × v + b ω × (ω × v)
+            c0, c1, c2 = w1 * v2 - w2 * v1, w2 * v0 - w0 * v2, w0 * v1 - w1 * v0
+            d0, d1, d2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
+            l0, l1, l2 = v0 + a * c0 + b * d0, v1 + a * c1 + b * d1, v2 + a * c2 + b * d2
+            x, y, z, w = q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]
+            R = _quat(x, y, z, w)
+            q_next[iq] = q[iq] + (R[0] * l0 + R[1] * l1 + R[2] * l2)
+            q_next[iq + 1] = q[iq + 1] + (R[3] * l0 + R[4] * l1 + R[5] * l2)
+            q_next[iq + 2] = q[iq + 2] + (R[6] * l0 + R[7] * l1 + R[8] * l2)
+            ex, ey, ez, ew = hs * w0, hs * w1, hs * w2, hc
+            nx = w * ex + x * ew + y * ez - z * ey
+            ny = w * ey - x * ez + y * ew + z * ex
+            nz = w * ez + x * ey - y * ex + z * ew
+            nw_ = w * ew - x * ex - y * ey - z * ez
+            if nx * x + ny * y + nz * z + nw_ * w < 0.0:   # the same hemisphere as before
+                nx, ny, nz, nw_ = -nx, -ny, -nz, -nw_
+            f = (3.0 - (nx * nx + ny * ny + nz * nz + nw_ * nw_)) * 0.5
+            q_next[iq + 3], q_next[iq + 4] = nx * f, ny * f
+            q_next[iq + 5], q_next[iq + 6] = nz * f, nw_ * f
+
+
+# ----------------------------------------------------------------------------- the whole step
+# Law kernel modes (contact_laws.base.LawKernel)
+MODE_EXPLICIT, MODE_ROWS, MODE_DYNAMICS = 0, 1, 2
+
+
+@njit
+def contact_actuate(q, v, J, cmd_val, cmd_rate, h, alpha, ti, tf, n_w, H_w, plane, ops, vals,
+                    raw, f, D, b_J):
+    """Contact geometry from q (:func:`rover_sim.contact._fill` through the compiled chain) into
+    the ContactData buffer ``raw``, and the actuation (:func:`rover_sim.actuation.actuate`).
+    Returns the contact's q-check residual."""
+    nc, nw = ti[0, 0], ti[0, 1]
+    Mpl = np.empty((nc, 3, 4))
+    fk_placements(q, ti[1:1 + nc, :N_INT], tf[:nc, :N_FLOAT], Mpl)
+    out, inc = _buffers(raw, nw, J.shape[1])
+    err = _fill(Mpl, True, n_w, H_w, plane, ti, tf, v, J, out, inc)
+    actuate(q, v, cmd_val, cmd_rate, h, alpha, ops, vals, f, D, b_J)
+    return err
+
+
+@njit
+def solve_update(rows, M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v, Lr,
+                 mask, target, unilateral, jt, q, v_next, hv, mu, mu_w, u_next, lam_out, tau,
+                 q_next):
+    """The KKT solve (:func:`kkt_plain`, or :func:`kkt_rows` for a law's constraint rows) and
+    the configuration update :func:`integrate_q`.  Returns ``(status, max |v_{k+1}|, τ·v)``."""
+    if rows:
+        status, vmax, power = kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J,
+                                       b_J, v, mask, target, unilateral, v_next, hv, mu, mu_w,
+                                       u_next, lam_out, tau)
+    else:
+        status, vmax, power = kkt_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J,
+                                        b_J, v, Lr, v_next, hv, mu, u_next, lam_out, tau)
+    if status == 0:
+        integrate_q(q, hv, jt, q_next)
+    return status, vmax, power
+
+
+@njit
+def _fused(law_eval, law_advance, mode, use_G, sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g,
+           alpha, ti, tf, n_w, H_w, plane, ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw,
+           f, D, b_J, W, u_free, Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu,
+           mu_w, u_next, lam_out):
+    """One whole step of a built-in law: :func:`contact_actuate`, the Delassus operator if the
+    law asks for it (:func:`dyn_build`), the law's kernel, :func:`solve_update`, the law's state
+    update.  Returns ``(status, max |v_{k+1}|, τ·v_{k+1}, q-check residual)``; status 0 ok,
+    1 singular, 2 + the law's own nonzero status."""
+    err = contact_actuate(q, v, J, cmd_val, cmd_rate, h, alpha, ti, tf, n_w, H_w, plane, ops,
+                          vals, raw, f, D, b_J)
+    nw, nv = ti[0, 1], J.shape[1]
+    out, inc = _buffers(raw, nw, nv)
+    o_u, o_R, o_O, o_C, o_S, _ = _offsets_jit(nw, nv)
+    A_w = out[:o_u].reshape(6 * nw, nv)
+    u_c = out[o_u:o_R].reshape(nw, 6)
+    sc = out[o_S:].reshape(8, nw)
+    if mode == MODE_DYNAMICS:
+        if not dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
+            return 1, 0.0, 0.0, err
+    s = law_eval(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask, target, uni)
+    if s != 0:
+        return 2 + s, 0.0, 0.0, err
+    status, vmax, power = solve_update(mode == MODE_ROWS, M, nle, f, D, h, A_w, u_c, lam, G,
+                                       use_G, sup, A_J, b_J, v, Lr, mask, target, uni, jt, q,
+                                       v_next, hv, mu, mu_w, u_next, lam_out, tau, q_next)
+    if status != 0:
+        return status, vmax, power, err
+    law_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_out, st, st_next)
+    return 0, vmax, power, err
+
+
+# ------------------------------------------------------------------- one fused step per law
+# A built-in law's step: :func:`_fused` specialised on its kernels, as a top-level function so
+# that Numba caches it (a kernel passed in from Python would be a dispatcher argument: no cache,
+# and ~14 µs of dispatch).  A law with a kernel and no entry here runs the generic path.
+from contact_laws import bekker as _bekker  # noqa: E402
+
+# the law's kernels reach _fused as function arguments, resolved at compile time (Numba calls
+# this "first-class functions", experimental, and says so on every first compile)
+warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning,
+                        message="First-class function type")
+
+
+@njit
+def step_bekker(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane,
+                ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free, Lr,
+                lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out):
+    return _fused(_bekker.bekker_evaluate, _bekker.no_state_advance, MODE_EXPLICIT, True, sel, q,
+                  v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane, ops,
+                  vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free, Lr,
+                  lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out)
+
+
+FUSED = {_bekker.bekker_evaluate: step_bekker}

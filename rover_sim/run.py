@@ -1,0 +1,212 @@
+"""One run loop for every use: the CLI, the test bed, ``rover_sim.testing`` and the benchmarks.
+
+:func:`rover_sim.scenario.build` returns a :class:`Run` (the constant :class:`Simulator`, the
+initial state, the commands, the test-bed rig if any, the step count and the recording plan);
+:func:`run` advances it and calls its observers after every step (Brax's "record first, render
+later": observers copy what they keep from :class:`~rover_sim.simulator.SimData`, nothing is
+attached to the simulator).  Observers:
+
+- :class:`TraceRecorder`: the trace channels of DESIGN §6, every ``record_every`` steps; its
+  ``n_records``-th record ends the run;
+- :class:`Progress`: a callback with the step index;
+- :class:`LawRecorder`: the law's inputs and outputs (problem, state, u_next, applied wrench);
+- the test bed's steady-state detector (:mod:`rover_sim.testbed`).
+
+An observer has ``start(run, data)`` (optional) and ``after_step(run, data) -> bool`` (True stops
+the run after this step).  Without an observer that stops it, the run takes ``n_steps + 1`` steps
+(a record at t = duration needs the step that starts there: its forces).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .simulator import SimData, Simulator
+
+
+@dataclass(frozen=True)
+class Run:
+    """What a scenario builds: everything :func:`run` needs, nothing it computes."""
+
+    sim: Simulator
+    q0: np.ndarray
+    v0: np.ndarray
+    n_steps: int                         # steps of the duration (h = sim.h)
+    record_every: int = 10
+    t0: float = 0.0
+    commands: tuple = ()
+    rig: dict[str, Any] | None = None    # test bed: joints, speeds, load, extra force
+    scenario: Any = None
+
+    @property
+    def h(self) -> float:
+        return self.sim.h
+
+    @property
+    def duration(self) -> float:
+        return self.n_steps * self.sim.h
+
+    def with_steps(self, n_steps: int, record_every: int | None = None) -> "Run":
+        return dataclasses.replace(self, n_steps=int(n_steps),
+                                   record_every=self.record_every if record_every is None else int(record_every))
+
+
+def run(r: Run, observers: Sequence[Any] = (), data: SimData | None = None,
+        state: Any = None) -> SimData:
+    """Advance ``r`` from its initial state until an observer stops it or ``n_steps + 1`` steps
+    are done; returns the :class:`SimData` (its state is the last step's)."""
+    sim = r.sim
+    data = sim.create_data() if data is None else data
+    data.reset(r.q0, r.v0, r.t0, state)
+    for obs in observers:
+        start = getattr(obs, "start", None)
+        if start is not None:
+            start(r, data)
+    after = [obs.after_step for obs in observers]
+    for _ in range(r.n_steps + 1):
+        sim.advance(data)
+        stop = False
+        for fn in after:
+            if fn(r, data):
+                stop = True
+        if stop:
+            break
+    return data
+
+
+# ------------------------------------------------------------------------------- observers
+@dataclass
+class Trace:
+    channels: dict[str, np.ndarray]
+    wheel_names: list[str]
+    row_names: list[str]
+    energy_J: float          # actuator work ∫ τ·v dt, positive part (energy drawn), J
+
+    def __getitem__(self, key):
+        return self.channels[key]
+
+
+class TraceRecorder:
+    """The trace channels of DESIGN §6 (``time, q, v, base_position, wheel_sinkage, wheel_slip,
+    wheel_slip_angle, wheel_force (t, l, n), wheel_torque``) plus contact flags, frames, points,
+    joint efforts and joint-row multipliers, sampled every ``record_every`` steps: row k holds
+    the state at t_k and what acted over the step from it.  ``wheel_torque = r F_t − M_l`` of the
+    applied wrench: the soil torque about the axle the motor has to supply.  Ends the run at its
+    last record (t = duration)."""
+
+    def __init__(self, record_every: int | None = None, n_records: int | None = None):
+        self.every, self.n_rec = record_every, n_records
+        self.trace: Trace | None = None
+
+    def start(self, r: Run, data: SimData) -> None:
+        sim = r.sim
+        self.every = int(self.every or r.record_every)
+        if self.n_rec is None:
+            self.n_rec = r.n_steps // self.every + 1
+        n, nw, nq, nv = self.n_rec, sim.nw, sim.model.nq, sim.model.nv
+        self.ch = {
+            "time": np.empty(n), "q": np.empty((n, nq)), "v": np.empty((n, nv)),
+            "base_position": np.empty((n, 3)), "wheel_sinkage": np.empty((n, nw)),
+            "wheel_slip": np.empty((n, nw)), "wheel_slip_angle": np.empty((n, nw)),
+            "wheel_force": np.empty((n, nw, 3)), "wheel_torque": np.empty((n, nw)),
+            "wheel_in_contact": np.empty((n, nw), dtype=bool),
+            "wheel_frame": np.empty((n, nw, 3, 3)), "wheel_contact_point": np.empty((n, nw, 3)),
+            "joint_effort": np.empty((n, nv)), "row_force": np.empty((n, len(sim.row_names))),
+        }
+        self.i, self.energy, self._r = 0, 0.0, sim.contact.r
+        self._floating, self._h = sim.model.floating, sim.h
+        self.trace = Trace(self.ch, [w.name for w in sim.model.wheels], list(sim.row_names), 0.0)
+
+    def after_step(self, r: Run, data: SimData) -> bool:
+        k = data.k - 1
+        if k % self.every == 0:
+            ch, i, cs, lam = self.ch, self.i, data.contact, data.lam_out
+            ch["time"][i] = data.t_prev
+            ch["q"][i] = data.q_prev
+            ch["v"][i] = data.v_prev
+            ch["base_position"][i] = data.q_prev[:3] if self._floating else cs.W_p_O.mean(axis=0)
+            ch["wheel_sinkage"][i] = cs.z
+            ch["wheel_slip"][i] = cs.slip
+            ch["wheel_slip_angle"][i] = cs.slip_angle
+            ch["wheel_force"][i] = lam[:, :3]
+            ch["wheel_torque"][i] = self._r * lam[:, 0] - lam[:, 4]
+            ch["wheel_in_contact"][i] = cs.in_contact
+            ch["wheel_frame"][i] = cs.W_R_C
+            ch["wheel_contact_point"][i] = cs.W_p_C
+            ch["joint_effort"][i] = data.tau
+            ch["row_force"][i] = data.mu / self._h
+            self.i += 1
+            if self.i == self.n_rec:
+                return True
+        self.energy += self._h * max(data.power, 0.0)
+        self.trace.energy_J = self.energy
+        return False
+
+    def result(self) -> Trace:
+        """The trace of the records made (all of them when the run ended normally)."""
+        tr = self.trace
+        return Trace({k: v[:self.i] for k, v in self.ch.items()}, tr.wheel_names, tr.row_names,
+                     self.energy)
+
+
+@dataclass
+class Progress:
+    """Calls ``callback(k)`` after step k."""
+
+    callback: Callable[[int], None]
+
+    def after_step(self, r: Run, data: SimData) -> bool:
+        self.callback(data.k - 1)
+        return False
+
+
+@dataclass
+class LawRecorder:
+    """Records the law's inputs and outputs of a real run: ``records`` gets
+    ``(problem, state, u_next, lam_applied)`` of every ``every``-th step from time ``t_from`` on
+    (copies; the problem's dynamics operator, if the law needs one, frozen as
+    :class:`rover_sim.testing.FrozenDynamics`; the state in the law's own form)."""
+
+    every: int = 1
+    t_from: float = -np.inf
+    records: list = field(default_factory=list)
+
+    def after_step(self, r: Run, data: SimData) -> bool:
+        k = data.k - 1
+        if k % self.every or data.t_prev < self.t_from - 1e-12:
+            return False
+        from .testing import FrozenDynamics
+
+        sim = r.sim
+        dyn = None
+        if sim.law.needs_dynamics:
+            d = sim.dynamics(data)
+            dyn = FrozenDynamics(d.delassus().copy(), d.u_free().copy())
+        cs = data.contact.copy()
+        problem = sim.problem(cs, data.t_prev, dyn)
+        problem = dataclasses.replace(problem, r=np.array(problem.r), b=np.array(problem.b))
+        self.records.append((problem, sim.law_state(data.state_prev), data.u_next.copy(),
+                             data.lam_out.copy()))
+        return False
+
+
+def simulate(sim: Simulator, q0: np.ndarray, v0: np.ndarray, duration: float,
+             record_every: int = 10, progress: Callable[[int], None] | None = None,
+             t0: float = 0.0, state: Any = None) -> Trace:
+    """:func:`run` of ``sim`` from (q0, v0) for ``duration`` with a :class:`TraceRecorder`."""
+    rec = TraceRecorder(record_every)
+    obs = [rec] + ([Progress(progress)] if progress is not None else [])
+    run(Run(sim, q0, v0, int(round(duration / sim.h)), record_every, t0), obs, state=state)
+    return rec.result()
+
+
+def record_law(sim: Simulator, q: np.ndarray, v: np.ndarray, seconds: float, every: int = 1,
+               t_from: float = -np.inf) -> list:
+    """Run ``sim`` from (q, v) for ``seconds`` and return :class:`LawRecorder`'s records."""
+    rec = LawRecorder(every, t_from)
+    n = int(round(seconds / sim.h))
+    run(Run(sim, q, v, max(n - 1, 0)), [rec])
+    return rec.records

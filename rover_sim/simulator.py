@@ -1,0 +1,338 @@
+"""The simulator: a constant :class:`Simulator` and the :class:`SimData` a step fills (DESIGN §4).
+
+At step k with step size h, with everything evaluated at (q_k, v_k):
+
+    M̃ Δv = h (f − c + A_wᵀ λ_w) + Âᵀ μ,        Â (v_k + Δv) = b̂,        v_{k+1} = v_k + Δv
+    M̃ = M + h D − h A_wᵀ G A_w,                G = ∂λ_w/∂u_c (block diagonal per wheel)
+    q_{k+1} = q_k ⊕ h v_{k+1}                  (Pinocchio's integrate; rover_sim.step.integrate_q)
+
+``μ = h λ̂`` are the constraint impulses; ``λ̂`` are outputs (on the test bed the carriage row's
+multiplier is the drawbar pull, the wheel-spin row's the axle torque).  ``D`` is the implicit
+damping of the speed servos (:mod:`rover_sim.actuation`); ``Â`` stacks the joint rows ``A`` and
+the rows a constraint law asks for (ideal rolling).  The KKT system is solved through its Schur
+complement with a tiny regularisation (``contact_laws.numerics``); unilateral rows by an active
+set (:mod:`rover_sim.step`).
+
+Like Pinocchio's ``Model``/``Data``: the :class:`Simulator` is constant (model, terrain, law,
+actuation, and every table the kernels read); ``data = sim.create_data()`` holds everything a
+step overwrites (Pinocchio's data, the contact workspace, the KKT and law scratch, q, v, t and
+the law state).  Data flow of one step, :meth:`Simulator.advance`:
+
+1. Pinocchio's three passes at (q, v): ``computeJointJacobians`` (placements and ``J``), ``crba``
+   (``M``, upper triangle), ``nonLinearEffects`` (``c``);
+2. one compiled call (:func:`rover_sim.step._fused` for a law with a kernel): contact geometry,
+   actuation, the Delassus operator if the law needs it, the law's kernel, the KKT solve, the
+   configuration update and the law's state update;
+3. the divergence check on ``max |v_{k+1}|`` (the kernel returns it).
+
+A law without a kernel (a plain-NumPy plug-in) takes the generic path: the same kernels, with the
+law's :meth:`~contact_laws.base.ContactLaw.evaluate` and ``advance`` called in Python between them.
+The integrator never asks which law it holds.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from contact_laws.numerics import Q_MATCH_TOL
+from contact_laws.base import (MODE_DYNAMICS, MODE_ROWS, ContactLaw, ContactProblem, LawOutput,
+                               wrench_rows)
+
+from . import step as S
+from .actuation import Actuation, JointCommand
+from .contact import ContactState, WheelContact
+from .model import RoverModel
+from .terrain import Terrain
+
+
+class SimulationDiverged(RuntimeError):
+    def __init__(self, step: int, t: float, what: str):
+        super().__init__(f"simulation diverged at step {step} (t = {t:.6g} s): {what}")
+        self.step, self.t, self.what = step, t, what
+
+
+@dataclass
+class StepResult:
+    """One step from (q, v, t): the new state, and what acted over the step (copies)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    state: Any
+    contact: ContactState        # at (q_k, v_k)
+    lam_applied: np.ndarray      # (nw, 6) wrench on the wheels at C over the step
+    tau: np.ndarray              # (nv,) actuator efforts applied (servo and torque commands)
+    row_names: tuple[str, ...]   # names of the joint rows
+    lam_rows: np.ndarray         # multipliers λ̂ of the joint rows (forces / torques)
+    v_abs_max: float = math.nan  # max |v_{k+1}| (NaN if not finite)
+    power: float = math.nan      # τ·v_{k+1}, W
+
+
+_NO_N, _NO_H = np.zeros((0, 3)), np.zeros(0)
+_NO_FACTOR = np.zeros((0, 0))
+
+
+class SimData:
+    """Everything one step overwrites (made by :meth:`Simulator.create_data`).
+
+    After :meth:`Simulator.advance`: ``q, v, t, state`` are the new state; ``q_prev, v_prev,
+    t_prev, state_prev`` the state the step started from; ``contact`` (a
+    :class:`~rover_sim.contact.ContactData`) its contact at (q_prev, v_prev); ``lam_out`` the
+    wrench applied over the step, ``tau`` the actuator efforts, ``mu`` the joint-row impulses
+    (``mu / h`` the multipliers), ``vmax`` and ``power``.  These arrays are overwritten by the
+    next step: copy what must last (``contact.copy()``)."""
+
+    def __init__(self, sim: "Simulator"):
+        m, nw, nv, nJ = sim.model, sim.nw, sim.model.nv, sim.actuation.n_rows
+        self.rover = m.create_data()
+        pd = self.rover.pin_data
+        # views of Pinocchio's storage, allocated once with the Data and never moved
+        self.M, self.nle, self.J = pd.M, pd.nle, pd.J
+        self.contact = sim.contact.create_data()
+        self.raw = self.contact._raw
+        self.f, self.D, self.b_J = np.zeros(nv), np.zeros(nv), np.zeros(nJ)
+        k = len(sim.sel) // max(nw, 1)
+        self.W = np.zeros((k * nw, k * nw))
+        self.u_free = np.zeros((nw, 6))
+        self.Lr = np.zeros((nv, nv)) if sim.mode == MODE_DYNAMICS else _NO_FACTOR
+        self.lam, self.G = np.zeros((nw, 6)), np.zeros((nw, 6, 6))
+        self.mask = np.zeros((nw, 6), dtype=np.bool_)
+        self.target = np.zeros((nw, 6))
+        self.uni = np.zeros((nw, 6), dtype=np.bool_)
+        self.hv, self.tau, self.mu = np.zeros(nv), np.zeros(nv), np.zeros(nJ)
+        self.mu_w, self.u_next, self.lam_out = np.zeros((nw, 6)), np.zeros((nw, 6)), np.zeros((nw, 6))
+        self.q, self.v = m.neutral(), np.zeros(nv)
+        self.q_prev, self.v_prev = self.q.copy(), self.v.copy()
+        self.t = self.t_prev = self.t0 = 0.0
+        self.k = 0                   # steps taken since reset
+        self.state = self.state_prev = None
+        self.vmax = self.power = math.nan
+
+    def reset(self, q: np.ndarray, v: np.ndarray, t: float = 0.0, state: Any = None) -> None:
+        """Start from (q, v) at time t with the law state ``state`` (the simulator's initial
+        state if None)."""
+        self.q = np.array(q, dtype=float)
+        self.v = np.array(v, dtype=float)
+        self.q_prev, self.v_prev = self.q.copy(), self.v.copy()
+        self.t = self.t_prev = self.t0 = float(t)
+        self.k = 0
+        self.state = self.state_prev = state
+
+
+class Simulator:
+    """Steps a rover with a contact law on a terrain; constant after construction."""
+
+    def __init__(self, model: RoverModel, terrain: Terrain, law: ContactLaw,
+                 commands: Sequence[JointCommand] = (), h: float = 1e-3, gravity: float = 9.81,
+                 baumgarte: float = 0.2, v_max: float = 1e3):
+        # a private copy of the Pinocchio model: gravity is the simulator's, and the caller's
+        # RoverModel stays constant (two simulators with different gravity may share it)
+        model = dataclasses.replace(model, pin_model=pin.Model(model.pin_model))
+        model.set_gravity(gravity)
+        self.model, self.terrain, self.law = model, terrain, law
+        self.h, self.gravity = float(h), float(gravity)
+        self.baumgarte, self.v_max = float(baumgarte), float(v_max)
+        self.nw = model.nw
+        self.contact = WheelContact(model, terrain)
+        self.actuation = Actuation(model, commands)
+        self.commands = self.actuation.commands
+        self.row_names = self.actuation.row_names
+        self._A_J = np.ascontiguousarray(self.actuation.A_J)
+        # wheel i's rows of A_w vanish outside the columns that support it: (count, columns)
+        self._sup = np.zeros((self.nw, 1 + model.nv), dtype=np.int64)
+        for i in range(self.nw):
+            cols = np.flatnonzero(self.contact.support[i] > 0.0)
+            self._sup[i, 0] = cols.size
+            self._sup[i, 1:1 + cols.size] = cols
+        self._jt = S.joint_table(model.pin_model)
+        self._ti, self._tf = self.contact.tables
+        self._r = np.ascontiguousarray(self.contact.r, dtype=float)
+        self._b = np.ascontiguousarray(self.contact.b, dtype=float)
+        self.kernel = law.kernel()
+        fused = S.FUSED.get(self.kernel.evaluate) if self.kernel is not None else None
+        # the one compiled call per step needs the wheel chain from q and a joint table
+        self._fused = fused if (self.contact.chain and self._jt is not None) else None
+        if self.kernel is not None:
+            self.mode = self.kernel.mode
+            rows = self.kernel.rows if self.mode == MODE_DYNAMICS else None
+        else:
+            self.mode = MODE_DYNAMICS if law.needs_dynamics else -1
+            rows = None
+        self.sel = wrench_rows(self.nw, rows) if self.mode == MODE_DYNAMICS else np.zeros(0, np.int64)
+        self._G0 = np.zeros((self.nw, 6, 6))
+
+    # ------------------------------------------------------------------------------ data
+    def create_data(self) -> SimData:
+        return SimData(self)
+
+    def initial_state(self) -> Any:
+        """The law's initial state, as the step carries it (packed for a law with a kernel)."""
+        st = self.law.initial_state(self.nw)
+        if self._fused is not None:
+            return self.law.pack_state(st, self.nw)
+        return st
+
+    def law_state(self, state: Any) -> Any:
+        """The law's own view of a state the step carries (:meth:`initial_state`)."""
+        if self._fused is not None:
+            return self.law.unpack_state(state, self.nw)
+        return state
+
+    @property
+    def fused(self) -> bool:
+        """True when one compiled call does the step after Pinocchio (the law has a kernel)."""
+        return self._fused is not None
+
+    # ---------------------------------------------------------------------------- stepping
+    def dynamics_passes(self, data: SimData) -> None:
+        """Step 1: Pinocchio's passes at (data.q, data.v)."""
+        pm, pd = self.model.pin_model, data.rover.pin_data
+        pin.computeJointJacobians(pm, pd, data.q)
+        pin.crba(pm, pd, data.q)
+        pin.nonLinearEffects(pm, pd, data.q, data.v)
+
+    def advance(self, data: SimData) -> None:
+        """One step in place (module docstring); raises :class:`SimulationDiverged`."""
+        if data.state is None:
+            data.state = self.initial_state()
+        self.dynamics_passes(data)
+        self.kernel_step(data)
+
+    def kernel_step(self, data: SimData) -> None:
+        """Steps 2–3, after :meth:`dynamics_passes` (the benchmarks time the two apart)."""
+        q, v, t, h = data.q, data.v, data.t, self.h
+        cmd_val, cmd_rate = self.actuation.values(t, h)
+        n_w, H_w = (_NO_N, _NO_H) if self.contact.plane else self.contact.surface_under(q)
+        q_next, v_next = data.q_prev, data.v_prev          # the buffers of two steps ago
+        if self._fused is not None:
+            kern = self.kernel
+            st_next = np.empty_like(data.state)
+            status, vmax, power, err = self._fused(
+                self.sel, q, v, t, data.M, data.nle, data.J, cmd_val, cmd_rate, h, self.gravity,
+                self.baumgarte, self._ti, self._tf, n_w, H_w, self.contact.plane,
+                self.actuation.ops, self.actuation.vals, self._A_J, self._sup, self._jt,
+                self._r, self._b, kern.prm, kern.tab, data.state, st_next, data.raw, data.f,
+                data.D, data.b_J, data.W, data.u_free, data.Lr, data.lam, data.G, data.mask,
+                data.target, data.uni, q_next, v_next, data.hv, data.tau, data.mu, data.mu_w,
+                data.u_next, data.lam_out)
+            if status >= 2:
+                raise FloatingPointError(f"law '{self.law.name}': kernel status {status - 2}")
+        else:
+            status, vmax, power, err, st_next = self._generic(data, cmd_val, cmd_rate, n_w, H_w,
+                                                              q_next, v_next)
+        if status:
+            raise np.linalg.LinAlgError("Singular matrix")
+        if err > Q_MATCH_TOL:
+            raise ValueError(f"contact: q does not match Pinocchio's data (off by {err:.1e})")
+        data.q_prev, data.v_prev, data.q, data.v = q, v, q_next, v_next
+        data.state_prev, data.state = data.state, st_next
+        data.t_prev = t
+        data.k += 1
+        data.t = data.t0 + data.k * h    # no accumulated round-off
+        data.vmax, data.power = vmax, power
+        if not vmax <= self.v_max:
+            self._diverged(data, vmax)
+
+    def _generic(self, data, cmd_val, cmd_rate, n_w, H_w, q_next, v_next):
+        """Step 2 for a law without a kernel: the same kernels around the law's Python calls."""
+        q, v, t, h = data.q, data.v, data.t, self.h
+        if self.contact.chain:
+            err = S.contact_actuate(q, v, data.J, cmd_val, cmd_rate, h, self.baumgarte, self._ti,
+                                    self._tf, n_w, H_w, self.contact.plane, self.actuation.ops,
+                                    self.actuation.vals, data.raw, data.f, data.D, data.b_J)
+        else:  # placements from Pinocchio's data (a joint the compiled chain does not know)
+            self.contact.compute(data.rover, v, None, out=data.contact)
+            err = 0.0
+            S.actuate(q, v, cmd_val, cmd_rate, h, self.baumgarte, self.actuation.ops,
+                      self.actuation.vals, data.f, data.D, data.b_J)
+        cd = data.contact
+        dyn = _Dynamics(self, data, v) if self.mode == MODE_DYNAMICS else None
+        problem = self.problem(cd, t, dyn)
+        out: LawOutput = self.law.evaluate(problem, data.state)
+        use_G = out.G is not None
+        G = np.ascontiguousarray(out.G, dtype=float) if use_G else self._G0
+        lam = np.ascontiguousarray(out.lam_w, dtype=float)
+        rows = out.rows
+        if rows is not None:
+            mask, target, uni = (np.ascontiguousarray(rows.mask, dtype=np.bool_),
+                                 np.ascontiguousarray(rows.target, dtype=float),
+                                 np.ascontiguousarray(rows.unilateral, dtype=np.bool_))
+        else:
+            mask, target, uni = data.mask, data.target, data.uni
+        Lr = dyn.Lr if (dyn is not None and dyn.built and not use_G) else _NO_FACTOR
+        jt = self._jt if self._jt is not None else _NO_JT
+        status, vmax, power = S.solve_update(
+            rows is not None, data.M, data.nle, data.f, data.D, h, cd.A_w, cd.u_c, lam, G, use_G,
+            self._sup, self._A_J, data.b_J, v, Lr, mask, target, uni, jt, q, v_next, data.hv,
+            data.mu, data.mu_w, data.u_next, data.lam_out, data.tau, q_next)
+        if status == 0 and self._jt is None:
+            q_next[:] = pin.integrate(self.model.pin_model, q, data.hv)
+        data.lam[:] = lam
+        st_next = self.law.advance(problem, data.state, data.u_next, data.lam_out) if status == 0 else None
+        return status, vmax, power, err, st_next
+
+    def problem(self, cs: ContactState, t: float, dyn=None) -> ContactProblem:
+        """The law's view of one step (the generic path and the law-recording observer)."""
+        return ContactProblem(h=self.h, t=t, r=self.contact.r, b=self.contact.b, z=cs.z,
+                              in_contact=cs.in_contact, u_c=cs.u_c, omega=cs.omega, v_x=cs.v_x,
+                              v_y=cs.v_y, v_z=cs.v_z, slip=cs.slip, slip_angle=cs.slip_angle,
+                              gravity=self.gravity, dyn=dyn, depth=cs.depth)
+
+    def dynamics(self, data: SimData) -> "_Dynamics":
+        """The Delassus operator of the step ``data`` last took (its M, c, f, D and joint rows
+        are still in ``data``): for recording a law's inputs."""
+        return _Dynamics(self, data, data.v_prev)
+
+    def _diverged(self, data: SimData, vmax: float):
+        k, t = data.k - 1, data.t_prev
+        if not (np.all(np.isfinite(data.q)) and np.all(np.isfinite(data.v))):
+            raise SimulationDiverged(k, t, "state is not finite")
+        raise SimulationDiverged(k, t, f"a velocity reached {vmax:.3g} (limit {self.v_max:g})")
+
+    def step(self, data: SimData, q: np.ndarray, v: np.ndarray, t: float, state: Any) -> StepResult:
+        """One step from (q, v, t, state), results copied out (tests, interactive use; the run
+        loop uses :meth:`advance`)."""
+        data.reset(q, v, t, state)
+        self.advance(data)
+        return StepResult(data.q.copy(), data.v.copy(), data.state, data.contact.copy(),
+                          data.lam_out.copy(), data.tau.copy(), self.row_names,
+                          data.mu / self.h, data.vmax, data.power)
+
+
+_NO_JT = np.zeros((0, 3), dtype=np.int64)
+
+
+class _Dynamics:
+    """The step's Delassus operator for a law with ``needs_dynamics`` (lazy, once per set of
+    rows): :func:`rover_sim.step.dyn_build` on the step's M̃, joint rows and A_w at velocity v."""
+
+    def __init__(self, sim: Simulator, data: SimData, v: np.ndarray):
+        self._sim, self._data, self._v = sim, data, v
+        self.Lr = np.empty((sim.model.nv, sim.model.nv))
+        self.built = False
+        self._W: dict = {}
+        self._u_free = None
+
+    def _build(self, rows):
+        sim, d = self._sim, self._data
+        sel = wrench_rows(sim.nw, rows)
+        W, u_free = np.empty((sel.size, sel.size)), np.empty((sim.nw, 6))
+        if not S.dyn_build(d.M, d.nle, d.f, d.D, sim.h, d.contact.A_w, sel, sim._A_J, d.b_J,
+                           self._v, W, u_free, self.Lr):
+            raise np.linalg.LinAlgError("Singular matrix")
+        self._W[rows], self._u_free, self.built = W, u_free, True
+        return W
+
+    def delassus(self, rows=None):
+        rows = None if rows is None else tuple(rows)
+        W = self._W.get(rows)
+        return W if W is not None else self._build(rows)
+
+    def u_free(self):
+        if not self.built:
+            self._build(None)
+        return self._u_free
