@@ -1,4 +1,4 @@
-"""Speed of the simple laws (``ideal_rolling``, ``visco_elastic``, ``coulomb``), compiled vs NumPy.
+"""Speed of the simple laws' kernels (``ideal_rolling``, ``visco_elastic``, ``coulomb``).
 
     python benchmarks/bench_simple_laws.py [--repeats N] [--no-compile-time]
 
@@ -6,12 +6,11 @@ A script that prints; nothing asserts a time.  For each rover × law it runs the
 that law for a few seconds of simulated time and records every 10th step's contact problem, the
 law's state, ``u_next`` and the applied wrench (the step's Delassus operator and free velocity
 frozen into the problem, so ``coulomb``'s figures exclude the W build, which is the
-integrator's).  Then it times ``evaluate`` + ``advance`` over all recorded steps, compiled
-(``evaluate``/``advance`` with ``contact_laws._jit.ENABLED``) and NumPy (``evaluate_numpy``/
-``advance_numpy``): µs per call, mean over the recorded steps, best of ``--repeats`` passes, wall
-clock and thread CPU time.  For ``coulomb`` also the linear solves per step and the share of
-steps the Gauss–Seidel fallback finishes.  Last, the first-call compile time of the kernels in
-a fresh process with an empty Numba cache, and the load time from that cache.
+integrator's).  Then it times ``evaluate`` + ``advance`` (the compiled kernels) over all recorded
+steps: µs per call, mean over the recorded steps, best of ``--repeats`` passes, wall clock and
+thread CPU time.  For ``coulomb`` also the linear solves per step and the share of steps the
+Gauss–Seidel fallback finishes (``Coulomb.active_set``).  Last, the first-call compile time of
+the kernels in a fresh process with an empty Numba cache, and the load time from that cache.
 
 Rovers: ``rocker_bogie`` (scenarios/rocker_bogie_flat_sand.toml: settling, then the wheels
 servoed to 0.8 rad/s) and ``four_wheel`` (four_wheel_skid_turn.toml: skid turn, sliding wheels),
@@ -47,8 +46,8 @@ EVERY = 10
 
 def record(rover: str, law: str):
     path, seconds = ROVERS[rover]
-    sim, q, v = build(load_scenario(ROOT / path, law=law))
-    return sim.h, sim.nw, record_law(sim, q, v, seconds, EVERY)
+    r = build(load_scenario(ROOT / path, law=law))
+    return r.sim.h, r.sim.nw, record_law(r.sim, r.q0, r.v0, seconds, EVERY)
 
 
 def per_call(fn, records, repeats: int) -> tuple[float, float]:
@@ -63,21 +62,13 @@ def per_call(fn, records, repeats: int) -> tuple[float, float]:
     return min(wall) * 1e6, min(cpu) * 1e6
 
 
-def runners(law):
-    ev_np = law.evaluate_numpy
-    adv_np = getattr(law, "advance_numpy", law.advance)
-
+def runner(law):
     def compiled(records):
         for p, s, u_next, lam in records:
             law.evaluate(p, s)
             law.advance(p, s, u_next, lam)
 
-    def numpy(records):
-        for p, s, u_next, lam in records:
-            ev_np(p, s)
-            adv_np(p, s, u_next, lam)
-
-    return compiled, numpy
+    return compiled
 
 
 COMPILE_SNIPPET = r"""
@@ -135,29 +126,27 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     print(machine_block())
     if not _jit.ENABLED:
-        print("Numba is not available (or ROVER_SIM_JIT=0): nothing compiled to compare")
+        print("ROVER_SIM_JIT=0: the kernels run interpreted, nothing compiled to time")
         return 1
     print(f"\nevaluate + advance per step, µs (mean over the recorded steps, best of "
           f"{args.repeats} passes); every {EVERY}th step recorded; coulomb excludes the Delassus "
           "build")
-    print(f"{'rover':13s} {'law':14s} {'h':>6s} {'nw':>3s} {'steps':>5s} {'NumPy':>8s} {'CPU':>8s} "
-          f"{'compiled':>9s} {'CPU':>7s} {'speed-up':>8s}   coulomb: solves/step, fallback")
+    print(f"{'rover':13s} {'law':14s} {'h':>6s} {'nw':>3s} {'steps':>5s} "
+          f"{'wall':>8s} {'CPU':>7s}   coulomb: solves/step, fallback")
     for rover in ROVERS:
         for name in LAWS:
             h, nw, records = record(rover, name)
             law = make_law(name)
-            compiled, numpy = runners(law)
-            np_wall, np_cpu = per_call(numpy, records, max(3, args.repeats // 4))
-            jit_wall, jit_cpu = per_call(compiled, records, args.repeats)
+            jit_wall, jit_cpu = per_call(runner(law), records, args.repeats)
             extra = ""
             if name == "coulomb":
-                stats = [law.active_set_compiled(p, s) for p, s, _, _ in records
+                stats = [law.active_set(p, s) for p, s, _, _ in records
                          if p.in_contact.any()]
                 solves = np.mean([st[3] for st in stats])
                 fallback = np.mean([st[4] for st in stats])
                 extra = f"   {solves:.2f}, {100 * fallback:.1f} %"
-            print(f"{rover:13s} {name:14s} {h * 1e3:4g}ms {nw:3d} {len(records):5d} {np_wall:8.1f} "
-                  f"{np_cpu:8.1f} {jit_wall:9.2f} {jit_cpu:7.2f} {np_cpu / jit_cpu:7.0f}×{extra}")
+            print(f"{rover:13s} {name:14s} {h * 1e3:4g}ms {nw:3d} {len(records):5d} "
+                  f"{jit_wall:8.2f} {jit_cpu:7.2f}{extra}")
     print("targets: coulomb ≤ ~10 µs for six wheels, visco_elastic / ideal_rolling ≤ ~5 µs")
     if not args.no_compile_time:
         cold, warm = compile_times()

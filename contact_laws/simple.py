@@ -35,19 +35,22 @@ its position is held to within the static deflection ``‖F_T‖/k_t`` (0.1 mm a
 default k_t), and the force is continuous through zero slip velocity (whatever holds the wheel,
 bounded by the cone).  The anchor also makes the stick rows of six wheels on one rigid chassis
 well-posed (without it they are redundant and the split of the holding force is arbitrary).
+The normal force in the solve is implicit, ``F_n = max(0, k_n (z − h v_n⁺) − d_n v_n⁺)``: a
+wheel separates (λ = 0) exactly when its spring–damper would pull at the end of the step.
 The modes {stick, slide, separate} are found by an active-set iteration, each iteration one
 dense linear solve for all wheels, warm-started from the last step's modes and slip directions
-(law state); should it cycle, projected Gauss–Seidel finishes the step.
-The normal force in the solve is implicit: ``F_n = k_n (z − h v_n⁺) − d_n v_n⁺``.
+(law state); should it cycle, projected Gauss–Seidel finishes the step (its wheels on the cone
+carry their own stick force scaled onto the cone, rather than sliding exactly against u_T⁺).
+Stick and slide can both solve a step: for one wheel with ``W_TT = w I`` and δ = 0, stick holds
+for ``‖u_free,T‖ ≤ (h w + ε) μ F_n`` and slide for ``‖u_free,T‖ > h w μ F_n``.  The warm start
+decides between them, so a wheel keeps sliding until its slip reverses and keeps sticking until
+its holding force leaves the cone (the presliding hysteresis of the Dahl model).
 
-Compiled path (``contact_laws._jit``): each law's ``evaluate``/``advance`` calls a loop kernel
-compiled by Numba (the ``_*_kernel`` functions at the end of this module); the NumPy methods
-``evaluate_numpy``/``advance_numpy`` are the reference, and what runs when ``_jit.ENABLED`` is
-false.  ``ideal_rolling`` and ``visco_elastic`` do the same scalar operations (identical
-results); ``coulomb`` runs the same active set, linear systems and Gauss–Seidel fallback, its
-dense solve Gaussian elimination with partial pivoting (LAPACK ``gesv``'s algorithm), so the
-forces differ by round-off only (≈ 1e-13 relative) and the modes chosen are the same
-(``tests/test_simple_jit.py``).
+Implementation (``contact_laws._jit``): each law's ``evaluate``/``advance`` is one loop kernel
+(the ``_*_kernel`` functions at the end of this module) compiled by Numba; with
+``ROVER_SIM_JIT=0`` the same kernels run interpreted, for debugging.  ``coulomb``'s dense solve
+is Gaussian elimination with partial pivoting (LAPACK ``gesv``'s algorithm, ``_linalg``).
+``tests/test_simple_oracle.py`` checks the kernels against the equations above.
 """
 from __future__ import annotations
 
@@ -58,8 +61,9 @@ import numpy as np
 
 from . import _jit
 from ._linalg import lu as _lu, lu_solve as _lu_solve
-from .base import (ConstraintRows, ContactLaw, ContactProblem, LawOutput, as_floats, check_int,
-                   check_range, param, register)
+from .base import (MODE_DYNAMICS, MODE_EXPLICIT, MODE_ROWS, SC_DEPTH, SC_Z, ConstraintRows,
+                   ContactLaw, ContactProblem, LawKernel, LawOutput, as_floats, check_int,
+                   check_range, no_state_advance, param, register)
 
 
 @register("ideal_rolling")
@@ -75,26 +79,13 @@ class IdealRolling(ContactLaw):
         as_floats(self, ("baumgarte", "margin"))
 
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
-        if not _jit.ENABLED:
-            return self.evaluate_numpy(problem, state)
         depth = problem.depth if problem.depth is not None else problem.z
         lam, mask, target, unilateral = _ideal_rolling_kernel(depth, problem.h, self.baumgarte,
                                                               self.margin)
         return LawOutput(lam_w=lam, rows=ConstraintRows(mask, target, unilateral))
 
-    def evaluate_numpy(self, problem: ContactProblem, state) -> LawOutput:
-        """:meth:`evaluate` in NumPy (the reference of ``_ideal_rolling_kernel``)."""
-        nw = problem.nw
-        depth = problem.depth if problem.depth is not None else problem.z
-        engaged = depth > -self.margin
-        mask = np.zeros((nw, 6), dtype=bool)
-        mask[:, :3] = engaged[:, None]
-        target = np.zeros((nw, 6))
-        target[:, 2] = np.where(engaged, self.baumgarte * np.maximum(depth, 0.0) / problem.h, 0.0)
-        unilateral = np.zeros((nw, 6), dtype=bool)
-        unilateral[:, 2] = True
-        return LawOutput(lam_w=np.zeros((nw, 6)), rows=ConstraintRows(mask, target, unilateral))
-
+    def kernel(self) -> LawKernel:
+        return _ideal_rolling_kernel_spec(self)
 
 @register("visco_elastic")
 @dataclass(frozen=True)
@@ -117,9 +108,16 @@ class ViscoElastic(ContactLaw):
     def initial_state(self, nw: int):
         return np.zeros((nw, 2))  # m, tangential deflections δ_t, δ_l
 
+    def kernel(self) -> LawKernel:
+        return _visco_elastic_kernel_spec(self)
+
+    def pack_state(self, state, nw: int) -> np.ndarray:
+        return np.ascontiguousarray(state, dtype=float).ravel().copy()
+
+    def unpack_state(self, st, nw: int):
+        return np.asarray(st, dtype=float).reshape(nw, 2).copy()
+
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
-        if not _jit.ENABLED:
-            return self.evaluate_numpy(problem, state)
         lam, G, ok = _visco_elastic_kernel(problem.z, problem.u_c, problem.in_contact, state,
                                            problem.h, self.k_t, self.k_l, self.k_n, self.d_t,
                                            self.d_l, self.d_n)
@@ -127,37 +125,11 @@ class ViscoElastic(ContactLaw):
             _raise(_BAD_SHAPE)
         return LawOutput(lam_w=lam, G=G)
 
-    def evaluate_numpy(self, problem: ContactProblem, state) -> LawOutput:
-        """:meth:`evaluate` in NumPy (the reference of ``_visco_elastic_kernel``)."""
-        nw, h, u = problem.nw, problem.h, problem.u_c
-        on = problem.in_contact
-        k_T = np.array([self.k_t, self.k_l])
-        d_T = np.array([self.d_t, self.d_l])
-        lam = np.zeros((nw, 6))
-        G = np.zeros((nw, 6, 6))
-        F_n = self.k_n * problem.z - self.d_n * u[:, 2]
-        push = on & (F_n > 0.0)
-        lam[:, 2] = np.where(push, F_n, 0.0)
-        G[:, 2, 2] = np.where(push, -(self.d_n + h * self.k_n), 0.0)
-        F_T = -k_T * state - d_T * u[:, :2]
-        lam[:, :2] = np.where(on[:, None], F_T, 0.0)
-        G[:, 0, 0] = np.where(on, -(self.d_t + h * self.k_t), 0.0)
-        G[:, 1, 1] = np.where(on, -(self.d_l + h * self.k_l), 0.0)
-        return LawOutput(lam_w=lam, G=G)
-
     def advance(self, problem, state, u_next, lam_applied):
-        if not _jit.ENABLED:
-            return self.advance_numpy(problem, state, u_next, lam_applied)
         delta, ok = _visco_elastic_advance_kernel(state, u_next, problem.in_contact, problem.h)
         if not ok:
             _raise(_BAD_SHAPE)
         return delta
-
-    def advance_numpy(self, problem, state, u_next, lam_applied):
-        """:meth:`advance` in NumPy (the reference of ``_visco_elastic_advance_kernel``)."""
-        delta = state + problem.h * u_next[:, :2]
-        return np.where(problem.in_contact[:, None], delta, 0.0)
-
 
 FORCE_ROWS = (0, 1, 2)  # the wrench components coulomb acts on: its Delassus rows (DynamicsOperator)
 # Gauss–Seidel fallback: at most PGS_SWEEPS sweeps, stopping after one that changes no force by
@@ -202,36 +174,27 @@ class Coulomb(ContactLaw):
         # sticking ones), which warm-starts the active set: modes rarely change between steps
         return CoulombState(np.zeros((nw, 2)), np.zeros((nw, 2)))
 
-    def _eps(self, h: float) -> float:
-        return 1.0 / (h * self.k_t + self.d_t)
+    def kernel(self) -> LawKernel:
+        return _coulomb_kernel_spec(self)
+
+    def pack_state(self, state: CoulombState, nw: int) -> np.ndarray:
+        return np.concatenate([np.asarray(state.delta, dtype=float).ravel(),
+                               np.asarray(state.s_dir, dtype=float).ravel()])
+
+    def unpack_state(self, st, nw: int) -> CoulombState:
+        st = np.asarray(st, dtype=float)
+        return CoulombState(st[:2 * nw].reshape(nw, 2).copy(), st[2 * nw:].reshape(nw, 2).copy())
 
     def advance(self, problem, state, u_next, lam_applied):
-        if not _jit.ENABLED:
-            return self.advance_numpy(problem, state, u_next, lam_applied)
         delta, s_dir, ok = _coulomb_advance_kernel(state.delta, u_next, lam_applied,
                                                    problem.in_contact, problem.h, self.mu, self.k_t)
         if not ok:
             _raise(_BAD_SHAPE)
         return CoulombState(delta, s_dir)
 
-    def advance_numpy(self, problem, state, u_next, lam_applied):
-        """:meth:`advance` in NumPy (the reference of ``_coulomb_advance_kernel``)."""
-        F_T = lam_applied[:, :2]
-        # stick: the anchor stretches by h u_T; slide: it sits where the spring gives the cone force
-        stuck = np.linalg.norm(F_T, axis=1) < self.mu * lam_applied[:, 2] * (1 - 1e-9)
-        delta = np.where(stuck[:, None], state.delta + problem.h * u_next[:, :2], -F_T / self.k_t)
-        on = problem.in_contact[:, None]
-        u_T = u_next[:, :2]
-        norm_u = np.linalg.norm(u_T, axis=1, keepdims=True)
-        slide = ~stuck[:, None] & on & (norm_u > 1e-14)
-        s_dir = np.where(slide, u_T / np.maximum(norm_u, 1e-300), 0.0)
-        return CoulombState(np.where(on, delta, 0.0), s_dir)
-
     def evaluate(self, problem: ContactProblem, state) -> LawOutput:
-        if not _jit.ENABLED:
-            return self.evaluate_numpy(problem, state)
         in_contact = problem.in_contact
-        if not _any_true(in_contact):  # as the NumPy path: no Delassus build when nothing touches
+        if not _any_true(in_contact):  # nothing touches: no Delassus build (the integrator's cost)
             return LawOutput(lam_w=np.zeros((problem.nw, 6)))
         dyn = problem.dyn
         lam, n_solves = _coulomb_evaluate_kernel(
@@ -242,143 +205,20 @@ class Coulomb(ContactLaw):
             _raise(n_solves)
         return LawOutput(lam_w=lam)
 
-    def evaluate_numpy(self, problem: ContactProblem, state) -> LawOutput:
-        """:meth:`evaluate` in NumPy (the reference of ``_coulomb_evaluate_kernel``)."""
-        nw = problem.nw
-        lam = np.zeros((nw, 6))
-        if not problem.in_contact.any():
-            return LawOutput(lam_w=lam)
-        x, active, _, _, _ = self.active_set_numpy(problem, state)
-        lam[:, :3] = np.where(active[:, None], x, 0.0)
-        return LawOutput(lam_w=lam)
-
-    def active_set_numpy(self, problem: ContactProblem, state):
-        """The active-set iteration of :meth:`evaluate_numpy`, with what it decided:
+    def active_set(self, problem: ContactProblem, state):
+        """What :meth:`evaluate`'s active set decided (for tests and benchmarks):
         ``(x, active, mode, n_solves, fell_back)`` — forces (nw, 3), wheels in contact at the
         end, modes (0 stick, 1 slide) of the last iteration, linear solves made, and whether
-        Gauss–Seidel finished the step (then ``active`` is ``in_contact`` and ``mode`` is the
-        last iteration's).  Needs at least one wheel in contact."""
-        nw, h = problem.nw, problem.h
-        active = problem.in_contact.copy()
-        W = problem.dyn.delassus(FORCE_ROWS).reshape(nw, 3, nw, 3)
-        u0 = problem.dyn.u_free()[:, :3]
-        z = problem.z
-        s_dir = state.s_dir.copy()            # unit slip direction of sliding wheels
-        mode = (np.any(s_dir != 0.0, axis=1) & active).astype(int)  # 0 stick, 1 slide
-        delta = state.delta
-        x = np.zeros((nw, 3))
-        n_solves, fell_back = 0, False
-        for _ in range(self.max_iter):
-            x = self._solve(W, u0, z, h, active, mode, s_dir, delta)
-            n_solves += 1
-            u = u0 + h * np.einsum("iajb,jb->ia", W, x)
-            changed = False
-            F_T = x[:, :2]
-            F_n = x[:, 2]
-            sep = active & (F_n < 0.0)
-            if sep.any():
-                active = active & ~sep
-                changed = True
-                continue
-            cone = self.mu * F_n
-            norm_F = np.linalg.norm(F_T, axis=1)
-            to_slide = active & (mode == 0) & (norm_F > cone * (1 + 1e-12) + 1e-12)
-            u_T = u[:, :2]
-            norm_u = np.linalg.norm(u_T, axis=1)
-            # at the stick–slip boundary a sliding wheel's slip is ~0 and its direction is noise:
-            # below slip_tol the force on the cone is accepted as it is (no flip-flop)
-            moving = norm_u > self.slip_tol
-            reverse = active & (mode == 1) & moving & (np.einsum("ia,ia->i", u_T, s_dir) < 0.0)
-            new_dir = np.where(norm_u[:, None] > 1e-14, u_T / np.maximum(norm_u, 1e-300)[:, None], s_dir)
-            turning = (active & (mode == 1) & ~reverse & moving
-                       & (np.linalg.norm(new_dir - s_dir, axis=1) > self.direction_tol))
-            if to_slide.any():
-                s_dir[to_slide] = -F_T[to_slide] / norm_F[to_slide, None]
-                mode[to_slide] = 1
-                changed = True
-            if reverse.any():
-                mode[reverse] = 0
-                changed = True
-            if turning.any():
-                # half a step towards the new direction: the plain fixed point can orbit when a
-                # sliding wheel is coupled to sticking ones through W
-                mid = s_dir[turning] + new_dir[turning]
-                norm_mid = np.linalg.norm(mid, axis=1, keepdims=True)
-                s_dir[turning] = np.where(norm_mid > 1e-9, mid / np.maximum(norm_mid, 1e-300),
-                                          new_dir[turning])
-                changed = True
-            if not changed:
-                break
-        else:  # the active set cycled: finish with projected Gauss–Seidel from where it got to
-            x, _ = self._pgs(W, u0, z, h, problem.in_contact, x, delta)
-            active = problem.in_contact
-            fell_back = True
-        return x, active, mode, n_solves, fell_back
-
-    def active_set_compiled(self, problem: ContactProblem, state):
-        """:meth:`active_set_numpy` through the compiled kernel (same tuple; for the tests)."""
+        Gauss–Seidel finished the step (then ``active`` is ``in_contact``).  Needs at least one
+        wheel in contact."""
         dyn = problem.dyn
         x, active, mode, n_solves, fell_back = _coulomb_active_set_kernel(
-            dyn.delassus(FORCE_ROWS), dyn.u_free(), problem.z, problem.in_contact, state.delta, state.s_dir,
-            problem.h, self.mu, self.k_n, self.d_n, self.k_t, self.d_t, self.max_iter,
-            self.slip_tol, self.direction_tol)
+            dyn.delassus(FORCE_ROWS), dyn.u_free(), problem.z, problem.in_contact, state.delta,
+            state.s_dir, problem.h, self.mu, self.k_n, self.d_n, self.k_t, self.d_t,
+            self.max_iter, self.slip_tol, self.direction_tol)
         if n_solves < 0:
             _raise(n_solves)
         return x, active, mode, n_solves, fell_back
-
-    def _pgs(self, W, u0, z, h, active, x, delta, sweeps=PGS_SWEEPS, tol=PGS_TOL):
-        """Block projected Gauss–Seidel over wheels: each wheel's (F_t, F_l, F_n) solves its own
-        row with the others frozen, normal first, then the tangential force projected on the
-        cone.  Slow (a Python loop) but always inside the cone; only used when the active set
-        does not settle.  Stops after the first sweep that changes no force by more than
-        ``tol`` times the largest, or after ``sweeps``; returns the forces and the sweeps run."""
-        x = np.where(active[:, None], x, 0.0)
-        hW = h * W
-        cn = self.d_n + h * self.k_n
-        eps = self._eps(h)
-        for k in range(1, sweeps + 1):
-            x_prev = x.copy()
-            for i in np.flatnonzero(active):
-                u = u0[i] + np.einsum("ajb,jb->a", hW[i], x)
-                Wii = hW[i, :, i, :]
-                u_n_rest = u[2] - Wii[2, 2] * x[i, 2] - Wii[2, :2] @ x[i, :2]
-                x[i, 2] = max(0.0, (self.k_n * z[i] - cn * u_n_rest) / (1.0 + cn * Wii[2, 2]))
-                u = u0[i] + np.einsum("ajb,jb->a", hW[i], x)
-                F_T = x[i, :2] - np.linalg.solve(Wii[:2, :2] + eps * np.eye(2),
-                                                 u[:2] + eps * (x[i, :2] + self.k_t * delta[i]))
-                nF, lim = np.linalg.norm(F_T), self.mu * x[i, 2]
-                x[i, :2] = F_T if nF <= lim else F_T * (lim / nF)
-            if np.max(np.abs(x - x_prev)) <= tol * np.max(np.abs(x)):
-                break
-        return x, k
-
-    def _solve(self, W, u0, z, h, active, mode, s_dir, delta):
-        """One linear solve for (F_t, F_l, F_n) of all wheels given their modes."""
-        nw = z.shape[0]
-        n = 3 * nw
-        Wf = h * W.reshape(n, n)
-        K = np.zeros((n, n))
-        rhs = np.zeros(n)
-        cn = self.d_n + h * self.k_n
-        eps = self._eps(h)
-        for i in range(nw):
-            r0 = 3 * i
-            if not active[i]:
-                K[r0:r0 + 3, r0:r0 + 3] = np.eye(3)   # λ_i = 0
-                continue
-            # normal: F_n + (d + h k) u_n = k z  with u_n = u0_n + h W_n· λ
-            K[r0 + 2] = cn * Wf[r0 + 2]
-            K[r0 + 2, r0 + 2] += 1.0
-            rhs[r0 + 2] = self.k_n * z[i] - cn * u0[i, 2]
-            if mode[i] == 0:        # stick: u_T + ε F_T = −ε k_t δ
-                K[r0:r0 + 2] = Wf[r0:r0 + 2]
-                K[r0, r0] += eps
-                K[r0 + 1, r0 + 1] += eps
-                rhs[r0:r0 + 2] = -u0[i, :2] - eps * self.k_t * delta[i]
-            else:                   # slide: F_T + μ F_n ŝ = 0
-                K[r0:r0 + 2, r0:r0 + 2] = np.eye(2)
-                K[r0:r0 + 2, r0 + 2] = self.mu * s_dir[i]
-        return np.linalg.solve(K, rhs).reshape(nw, 3)
 
 
 @register("null")
@@ -390,13 +230,15 @@ class Null(ContactLaw):
         return LawOutput(lam_w=np.zeros((problem.nw, 6)))
 
 
-# --------------------------------------------------------------------- compiled kernels (Numba)
-# Loop-level twins of the NumPy methods above (module docstring): scalar arithmetic in the same
-# order where it matters, work arrays allocated once per call, status codes instead of raising.
+# ------------------------------------------------------------------------------------ kernels
+# Loops over wheels (compiled by Numba, or interpreted with ROVER_SIM_JIT=0): work arrays
+# allocated once per call, status codes instead of raising (Numba cannot raise NumPy's errors).
 
 @_jit.njit
 def _ideal_rolling_kernel(depth, h, baumgarte, margin):
-    """``IdealRolling.evaluate_numpy``: lam_w (zero) and the rows' mask, target, unilateral."""
+    """``IdealRolling.evaluate``: lam_w (zero) and the rows' mask, target, unilateral — the
+    t, l, n rows of a wheel with ``depth > −margin`` are constrained, ``v_n → α max(z, 0) / h``,
+    the n row unilateral."""
     nw = depth.shape[0]
     lam = np.zeros((nw, 6))
     mask = np.zeros((nw, 6), dtype=np.bool_)
@@ -412,8 +254,9 @@ def _ideal_rolling_kernel(depth, h, baumgarte, margin):
 
 @_jit.njit
 def _visco_elastic_kernel(z, u_c, in_contact, delta, h, k_t, k_l, k_n, d_t, d_l, d_n):
-    """``ViscoElastic.evaluate_numpy``: lam_w (nw, 6), G (nw, 6, 6), and False if the
-    shapes do not fit (the kernels read without bounds checks)."""
+    """``ViscoElastic.evaluate``: lam_w (nw, 6) and G (nw, 6, 6) of the module docstring (zero
+    off the ground), and False if the shapes do not fit (the kernels read without bounds
+    checks)."""
     nw = z.shape[0]
     lam = np.zeros((nw, 6))
     G = np.zeros((nw, 6, 6))
@@ -435,8 +278,8 @@ def _visco_elastic_kernel(z, u_c, in_contact, delta, h, k_t, k_l, k_n, d_t, d_l,
 
 @_jit.njit
 def _visco_elastic_advance_kernel(delta, u_next, in_contact, h):
-    """``ViscoElastic.advance_numpy``: δ + h u_T in contact, 0 off the ground (m); and False
-    if the shapes do not fit."""
+    """``ViscoElastic.advance``: δ + h u_T in contact, 0 off the ground (m); and False if the
+    shapes do not fit."""
     nw = delta.shape[0]
     out = np.zeros((nw, 2))
     if not (in_contact.shape[0] == nw and _rows(delta, nw, 2) and _rows(u_next, nw, 2)):
@@ -481,8 +324,14 @@ def _any_true(b):
 
 @_jit.njit
 def _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, k_t, d_t, K, rhs):
-    """Fills ``K λ = rhs`` for (F_t, F_l, F_n) of all wheels given their modes; mirrors
-    ``Coulomb._solve`` (``Wf = h W`` on the translational rows, 3 nw × 3 nw)."""
+    """Fills ``K λ = rhs`` for (F_t, F_l, F_n) of all wheels given their modes (``Wf = h W`` on
+    the translational rows, 3 nw × 3 nw, so that ``u⁺ = u_free + Wf λ``):
+
+        separated:  λ_i = 0
+        in contact: F_n + c_n u_n⁺ = k_n z,   c_n = d_n + h k_n   (implicit normal force)
+        stick:      u_T⁺ + ε F_T = −ε k_t δ
+        slide:      F_T + μ F_n ŝ = 0
+    """
     nw = z.shape[0]
     n = 3 * nw
     cn = d_n + h * k_n
@@ -513,9 +362,13 @@ def _coulomb_system(Wf, u_free, z, active, mode, s_dir, delta, h, mu, k_n, d_n, 
 
 @_jit.njit
 def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x, sweeps, tol):
-    """In place on x (nw, 3): block projected Gauss–Seidel; mirrors ``Coulomb._pgs``
-    (``Wf = h W`` on the translational rows, 3 nw × 3 nw, as its ``hW``; the same stopping
-    rule, NaN included: a NaN change never stops it).  Returns the sweeps run, −1 if a wheel's
+    """In place on x (nw, 3): block projected Gauss–Seidel over the wheels in contact
+    (``Wf = h W`` on the translational rows, 3 nw × 3 nw).  Each wheel solves its own rows with
+    the others frozen: first ``F_n = max(0, k_n z − c_n u_n⁺)``, then the stick rows
+    ``u_T⁺ + ε F_T = −ε k_t δ`` (2 × 2), the tangential force scaled back onto the cone
+    ``‖F_T‖ ≤ μ F_n``.  Always inside the cone; only used when the active set does not settle.
+    Stops after the first sweep that changes no force by more than ``tol`` times the largest (a
+    NaN change never stops it), or after ``sweeps``.  Returns the sweeps run, −1 if a wheel's
     2 × 2 tangential block is singular."""
     nw = z.shape[0]
     cn = d_n + h * k_n
@@ -536,8 +389,9 @@ def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
                 for b in range(3):
                     u_n += Wf[r + 2, 3 * j + b] * x[j, b]
             u_n = u_free[i, 2] + u_n
-            W22, W20, W21 = Wf[r + 2, r + 2], Wf[r + 2, r], Wf[r + 2, r + 1]
-            u_n_rest = u_n - W22 * x[i, 2] - (W20 * x[i, 0] + W21 * x[i, 1])
+            # u_n⁺ = u_n_rest + W22 F_n, the wheel's own F_T included in u_n_rest (it moves u_n)
+            W22 = Wf[r + 2, r + 2]
+            u_n_rest = u_n - W22 * x[i, 2]
             F_n = (k_n * z[i] - cn * u_n_rest) / (1.0 + cn * W22)
             x[i, 2] = F_n if F_n > 0.0 else 0.0          # Python's max(0.0, F_n)
             u_t = 0.0
@@ -576,7 +430,7 @@ def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
         for i in range(nw):
             for a in range(3):
                 d, m = abs(x[i, a] - x_prev[i, a]), abs(x[i, a])
-                if d > d_max or d != d:     # a NaN sticks, as in np.max
+                if d > d_max or d != d:     # a NaN sticks: a NaN force never converges
                     d_max = d
                 if m > x_max or m != m:
                     x_max = m
@@ -588,11 +442,20 @@ def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
 @_jit.njit
 def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t,
                      max_iter, slip_tol, direction_tol, x, active, mode):
-    """The active set of ``Coulomb.active_set_numpy``: fills x (nw, 3), active, mode (in place;
-    s_dir is the caller's work copy of the state's slip directions, updated) and returns
-    ``(n_solves, fell_back)``; ``n_solves = −1`` for a singular system."""
+    """The active set of ``Coulomb.evaluate``: fills x (nw, 3), active, mode (in place; s_dir
+    is the caller's work copy of the state's slip directions, updated) and returns
+    ``(n_solves, fell_back)``; ``n_solves = −1`` for a singular system.
+
+    Starts from the wheels in contact, sliding those that slid last step (``s_dir ≠ 0``) and
+    sticking the others; each iteration solves :func:`_coulomb_system` and then drops the wheels
+    whose normal force pulls, or else takes back a dropped wheel whose spring–damper would push,
+    or else moves a sticking wheel whose force leaves the cone to slide
+    (against that force), a sliding wheel whose slip reversed to stick, and turns a sliding
+    wheel's ŝ towards its new slip direction.  Stops when nothing changed; after ``max_iter``
+    iterations Gauss–Seidel (:func:`_coulomb_pgs`) finishes from where it got to."""
     nw = z.shape[0]
     n = 3 * nw
+    cn = d_n + h * k_n
     Wf = np.empty((n, n))                       # h W on the translational rows
     for i in range(nw):
         for a in range(3):
@@ -627,6 +490,21 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                 if active[i] and x[i, 2] < 0.0:
                     active[i] = False
             continue
+        # a wheel dropped earlier that the others now press into the ground (its spring–damper
+        # would push at u_n⁺) comes back: dropping alone can end with a penetrating free wheel
+        back = False
+        for i in range(nw):
+            if in_contact[i] and not active[i]:
+                acc = 0.0
+                for j in range(nw):
+                    for b in range(3):
+                        acc += W[3 * i + 2, 3 * j + b] * x[j, b]
+                u_n = u_free[i, 2] + h * acc
+                if k_n * z[i] - cn * u_n > 1e-12 * (k_n * z[i] + cn * abs(u_n)):
+                    active[i] = True
+                    back = True
+        if back:
+            continue
         for i in range(nw):                     # u_T = u_free + h W λ
             for a in range(2):
                 acc = 0.0
@@ -649,7 +527,9 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                 continue
             ut, ul = u_T[i, 0], u_T[i, 1]
             norm_u = np.sqrt(ut * ut + ul * ul)
-            if not norm_u > slip_tol:             # at the stick–slip boundary: accepted
+            # at the stick–slip boundary a sliding wheel's slip is ~0 and its direction is noise:
+            # below slip_tol the force on the cone is accepted as it is (no flip-flop)
+            if not norm_u > slip_tol:
                 continue
             if ut * s_dir[i, 0] + ul * s_dir[i, 1] < 0.0:       # slip reversed: stick
                 mode[i] = 0
@@ -660,7 +540,9 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
             else:
                 nd0, nd1 = s_dir[i, 0], s_dir[i, 1]
             d0, d1 = nd0 - s_dir[i, 0], nd1 - s_dir[i, 1]
-            if np.sqrt(d0 * d0 + d1 * d1) > direction_tol:     # turning: half a step
+            # turning: half a step towards the new direction, as the plain fixed point can
+            # orbit when a sliding wheel is coupled to sticking ones through W
+            if np.sqrt(d0 * d0 + d1 * d1) > direction_tol:
                 m0, m1 = s_dir[i, 0] + nd0, s_dir[i, 1] + nd1
                 norm_mid = np.sqrt(m0 * m0 + m1 * m1)
                 if norm_mid > 1e-9:
@@ -682,8 +564,8 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
 @_jit.njit
 def _coulomb_active_set_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t,
                                d_t, max_iter, slip_tol, direction_tol):
-    """``Coulomb.active_set_numpy``'s ``(x, active, mode, n_solves, fell_back)``
-    (``n_solves`` −1: singular system, −2: shapes that do not fit)."""
+    """``Coulomb.active_set``'s ``(x, active, mode, n_solves, fell_back)`` (``n_solves`` −1:
+    singular system, −2: shapes that do not fit)."""
     nw = z.shape[0]
     x = np.empty((nw, 3))
     active = np.empty(nw, dtype=np.bool_)
@@ -699,7 +581,7 @@ def _coulomb_active_set_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_
 @_jit.njit
 def _coulomb_evaluate_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t,
                              max_iter, slip_tol, direction_tol):
-    """``Coulomb.evaluate_numpy``'s lam_w (nw, 6) with at least one wheel in contact, and the
+    """``Coulomb.evaluate``'s lam_w (nw, 6) with at least one wheel in contact, and the
     number of linear solves (as :func:`_coulomb_active_set_kernel`)."""
     x, active, _, n_solves, _ = _coulomb_active_set_kernel(
         W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_t, d_t, max_iter, slip_tol,
@@ -716,8 +598,9 @@ def _coulomb_evaluate_kernel(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n,
 
 @_jit.njit
 def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
-    """``Coulomb.advance_numpy``: the new anchor deflection δ and slip direction ŝ (nw, 2),
-    and False if the shapes do not fit."""
+    """``Coulomb.advance``: the new anchor deflection δ and slip direction ŝ (nw, 2), and
+    False if the shapes do not fit.  A wheel inside the cone stuck: ``δ ← δ + h u_T``; one on
+    it slid: ``δ = −F_T / k_t`` and ``ŝ = u_T/‖u_T‖``; off the ground both are 0."""
     nw = delta.shape[0]
     delta_new = np.zeros((nw, 2))
     s_dir = np.zeros((nw, 2))
@@ -741,3 +624,82 @@ def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
                 s_dir[i, 0] = ut / max(norm_u, 1e-300)
                 s_dir[i, 1] = ul / max(norm_u, 1e-300)
     return delta_new, s_dir, True
+
+
+# ------------------------------------------------------------------ LawKernel adapters (base.py)
+# The uniform signatures the simulator's fused step calls (contact_laws.base.LawKernel): each
+# wraps the kernels above, so the law's Python API and the fused step run the same code.
+
+@_jit.njit
+def ideal_rolling_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask,
+                           target, uni):
+    lam_, mask_, target_, uni_ = _ideal_rolling_kernel(sc[SC_DEPTH], h, prm[0], prm[1])
+    lam[:, :] = lam_
+    mask[:, :] = mask_
+    target[:, :] = target_
+    uni[:, :] = uni_
+    G[:, :, :] = 0.0
+    return 0
+
+
+@_jit.njit
+def visco_elastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask,
+                           target, uni):
+    nw = sc.shape[1]
+    lam_, G_, ok = _visco_elastic_kernel(sc[SC_Z], u_c, inc, st.reshape(nw, 2), h, prm[0], prm[1],
+                                         prm[2], prm[3], prm[4], prm[5])
+    lam[:, :] = lam_
+    G[:, :, :] = G_
+    return 0 if ok else -_BAD_SHAPE
+
+
+@_jit.njit
+def visco_elastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next):
+    nw = sc.shape[1]
+    delta, ok = _visco_elastic_advance_kernel(st.reshape(nw, 2), u_next, inc, h)
+    st_next[:] = delta.ravel()
+    return 0 if ok else -_BAD_SHAPE
+
+
+@_jit.njit
+def coulomb_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask, target,
+                     uni):
+    nw = sc.shape[1]
+    G[:, :, :] = 0.0
+    if not _any_true(inc):
+        lam[:, :] = 0.0
+        return 0
+    lam_, n_solves = _coulomb_evaluate_kernel(
+        W, u_free, sc[SC_Z], inc, st[:2 * nw].reshape(nw, 2), st[2 * nw:].reshape(nw, 2), h,
+        prm[0], prm[1], prm[2], prm[3], prm[4], int(prm[5]), prm[6], prm[7])
+    lam[:, :] = lam_
+    return -n_solves if n_solves < 0 else 0
+
+
+@_jit.njit
+def coulomb_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next):
+    nw = sc.shape[1]
+    delta, s_dir, ok = _coulomb_advance_kernel(st[:2 * nw].reshape(nw, 2), u_next, lam_applied,
+                                               inc, h, prm[0], prm[3])
+    st_next[:2 * nw] = delta.ravel()
+    st_next[2 * nw:] = s_dir.ravel()
+    return 0 if ok else -_BAD_SHAPE
+
+
+_NO_TAB = np.zeros((1, 1))
+
+
+def _ideal_rolling_kernel_spec(law) -> LawKernel:
+    return LawKernel(ideal_rolling_evaluate, no_state_advance, MODE_ROWS,
+                     np.array([law.baumgarte, law.margin]), _NO_TAB)
+
+
+def _visco_elastic_kernel_spec(law) -> LawKernel:
+    return LawKernel(visco_elastic_evaluate, visco_elastic_advance, MODE_EXPLICIT,
+                     np.array([law.k_t, law.k_l, law.k_n, law.d_t, law.d_l, law.d_n]), _NO_TAB, 2)
+
+
+def _coulomb_kernel_spec(law) -> LawKernel:
+    return LawKernel(coulomb_evaluate, coulomb_advance, MODE_DYNAMICS,
+                     np.array([law.mu, law.k_n, law.d_n, law.k_t, law.d_t, float(law.max_iter),
+                               law.slip_tol, law.direction_tol]), _NO_TAB, 4, FORCE_ROWS)

@@ -219,8 +219,10 @@ class Simulator:
                 data.D, data.b_J, data.W, data.u_free, data.Lr, data.lam, data.G, data.mask,
                 data.target, data.uni, q_next, v_next, data.hv, data.tau, data.mu, data.mu_w,
                 data.u_next, data.lam_out)
-            if status >= 2:
-                raise FloatingPointError(f"law '{self.law.name}': kernel status {status - 2}")
+            if status == 3:          # the law's own solve was singular (status 2 + 1)
+                status = 1
+            elif status >= 2:
+                raise ValueError(f"law '{self.law.name}': per-wheel arrays of inconsistent shapes")
         else:
             status, vmax, power, err, st_next = self._generic(data, cmd_val, cmd_rate, n_w, H_w,
                                                               q_next, v_next)

@@ -569,7 +569,9 @@ def _fused(law_eval, law_advance, mode, use_G, sel, q, v, t, M, nle, J, cmd_val,
 # A built-in law's step: :func:`_fused` specialised on its kernels, as a top-level function so
 # that Numba caches it (a kernel passed in from Python would be a dispatcher argument: no cache,
 # and ~14 µs of dispatch).  A law with a kernel and no entry here runs the generic path.
+from contact_laws import base as _base  # noqa: E402
 from contact_laws import bekker as _bekker  # noqa: E402
+from contact_laws import simple as _simple  # noqa: E402
 
 # the law's kernels reach _fused as function arguments, resolved at compile time (Numba calls
 # this "first-class functions", experimental, and says so on every first compile)
@@ -577,14 +579,55 @@ warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning,
                         message="First-class function type")
 
 
+# one wrapper per law: its evaluate, advance, mode and whether its G is used; Numba specialises
+# _fused on each (the argument list is the same for all)
+
+
 @njit
 def step_bekker(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane,
                 ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free, Lr,
                 lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out):
-    return _fused(_bekker.bekker_evaluate, _bekker.no_state_advance, MODE_EXPLICIT, True, sel, q,
+    return _fused(_bekker.bekker_evaluate, _base.no_state_advance, MODE_EXPLICIT, True, sel, q,
                   v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane, ops,
                   vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free, Lr,
                   lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out)
 
 
-FUSED = {_bekker.bekker_evaluate: step_bekker}
+@njit
+def step_visco_elastic(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w,
+                       plane, ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J,
+                       W, u_free, Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu,
+                       mu_w, u_next, lam_out):
+    return _fused(_simple.visco_elastic_evaluate, _simple.visco_elastic_advance, MODE_EXPLICIT,
+                  True, sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w,
+                  plane, ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W,
+                  u_free, Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w,
+                  u_next, lam_out)
+
+
+@njit
+def step_coulomb(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane,
+                 ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free,
+                 Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out):
+    return _fused(_simple.coulomb_evaluate, _simple.coulomb_advance, MODE_DYNAMICS, False, sel, q,
+                  v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane, ops,
+                  vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free, Lr,
+                  lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out)
+
+
+@njit
+def step_ideal_rolling(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w,
+                       plane, ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J,
+                       W, u_free, Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu,
+                       mu_w, u_next, lam_out):
+    return _fused(_simple.ideal_rolling_evaluate, _base.no_state_advance, MODE_ROWS, False, sel,
+                  q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane,
+                  ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free,
+                  Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next,
+                  lam_out)
+
+
+FUSED = {_bekker.bekker_evaluate: step_bekker,
+         _simple.visco_elastic_evaluate: step_visco_elastic,
+         _simple.coulomb_evaluate: step_coulomb,
+         _simple.ideal_rolling_evaluate: step_ideal_rolling}
