@@ -6,8 +6,7 @@ Prints the machine, then for the rover on Flat and Slope terrain the microsecond
 ``WheelContact.compute`` (all contact quantities of every wheel): the compiled kernel with q into a
 ``ContactData`` made once (``out=cd``, the run loop's call: placements from its own forward
 kinematics, every field written in place), the same without ``out`` (a new ``ContactData``:
-a buffer and its 14 views, per call), the compiled kernel without q (placements read from ``data.oMi``), and the NumPy
-reference; then Pinocchio's ``crba``, ``nonLinearEffects``, both in one call site and
+a buffer and its 14 views, per call), and the compiled kernel without q (placements read from ``data.oMi``); then Pinocchio's ``crba``, ``nonLinearEffects``, both in one call site and
 ``computeAllTerms`` at the same state.  Each figure is over ``--repeats`` runs of ``--number``
 calls: median and min of the per-call wall time, and min of the per-call thread CPU time (less
 sensitive to other processes on the machine).  The ratio column divides by crba + nle, the sum
@@ -181,7 +180,7 @@ def main(argv=None) -> int:
     data = model.create_data()
     rng = np.random.default_rng(0)
     print(f"\nrover {args.rover}: nv {model.nv}, {pm.njoints - 1} joints, {model.nw} wheels; "
-          f"Numba {'enabled' if _jit.ENABLED else 'DISABLED (ROVER_SIM_JIT=0): compiled rows are the NumPy path'}; "
+          f"Numba {'enabled' if _jit.ENABLED else 'DISABLED (ROVER_SIM_JIT=0): the kernels run interpreted'}; "
           f"{args.repeats} runs × {args.number} calls")
     head = f"   {'':44s} {'median µs':>9s} {'min µs':>8s} {'CPU µs':>8s} {'÷ crba+nle':>10s}"
     for tname, terrain in TERRAINS.items():
@@ -207,8 +206,6 @@ def main(argv=None) -> int:
             lambda: wc.compute(data, v, q), args.repeats, args.number), ref))
         print(row("compute(data, v, out=cd) compiled, oMi", timed(
             lambda: wc.compute(data, v, None, cd), args.repeats, args.number), ref))
-        print(row("_compute_numpy (NumPy reference)", timed(
-            lambda: wc._compute_numpy(data, v), max(10, args.repeats // 10), args.number), ref))
         print(row("pin.crba", crba, ref))
         print(row("pin.nonLinearEffects", nle, ref))
         print(f"   {'pin.crba + pin.nonLinearEffects (sum)':44s} {ref * 1e6:9.2f}")

@@ -1,4 +1,4 @@
-"""Cost of one step (evaluate + advance) of the elastoplastic law for six wheels: compiled vs NumPy.
+"""Cost of one step (evaluate + advance) of the elastoplastic law for six wheels (its kernels).
 
     PYTHONPATH=. python benchmarks/bench_elastoplastic.py [--steps N] [--repeat R] [--no-compile]
                                                           [--whole-step]
@@ -12,13 +12,14 @@
 3. Numba compile time of the two kernels: the first evaluate + advance in a fresh process with an
    empty cache (``NUMBA_CACHE_DIR`` a new temporary directory), and with the cache written by it.
 4. ``--whole-step``: the whole simulator step of that scenario (``run_benchmarks.bench_step``),
-   with the law phase from the integrator's timing hook, compiled and with ``ROVER_SIM_JIT=0``.
+   with the law phase from the integrator's timing hook, compiled and with ``ROVER_SIM_JIT=0``
+   (the same kernels interpreted: ~20× slower for this law, so a tenth of the steps, one repeat).
 
 Times are per step: the minimum over R repeats of the mean over N steps, wall clock and thread CPU
-time (less sensitive to other processes; the machine is shared, so the load is printed).  The
-compiled path is the default (``contact_laws._jit.ENABLED``); the NumPy path is the law's
-``evaluate_numpy`` / ``advance_numpy``, its reference.  Never a timed assertion in the tests
-(DESIGN §2).
+time (less sensitive to other processes; the machine is shared, so the load is printed).  The law
+has one implementation, its kernels: sections 1–2 time them compiled (``contact_laws._jit``), or
+interpreted when run with ``ROVER_SIM_JIT=0`` (the header says which).  Never a timed assertion in
+the tests (DESIGN §2).
 """
 from __future__ import annotations
 
@@ -62,18 +63,14 @@ def record_run(t_from: float = 1.6, t_to: float = 2.2):
     from rover_sim.scenario import build, load_scenario
     from rover_sim.testing import record_law
 
-    scn = load_scenario(FLAT, [f"sim.duration={t_to}"], law="elastoplastic")
-    sim, q, v = build(scn)
-    records = record_law(sim, q, v, t_to, 1, t_from)
-    return sim.law, records[0][1], [(p, u_next) for p, _, u_next, _ in records]
+    run = build(load_scenario(FLAT, [f"sim.duration={t_to}"], law="elastoplastic"))
+    records = record_law(run.sim, run.q0, run.v0, t_to, 1, t_from)
+    return run.sim.law, records[0][1], [(p, u_next) for p, _, u_next, _ in records]
 
 
-def time_chain(law, start, steps, compiled: bool, repeat: int) -> tuple[float, float]:
+def time_chain(law, start, steps, repeat: int) -> tuple[float, float]:
     """(wall, thread CPU) seconds per step of evaluate + advance along ``steps`` from ``start``."""
-    ev, adv = ((law.evaluate, law.advance) if compiled else
-               (law.evaluate_numpy, law.advance_numpy))
-    if compiled and not _jit.ENABLED:
-        raise SystemExit("Numba is not available or ROVER_SIM_JIT=0: no compiled path to time")
+    ev, adv = law.evaluate, law.advance
     wall, cpu = [], []
     for _ in range(repeat):
         state = start
@@ -140,11 +137,11 @@ def whole_step(steps: int, repeat: int) -> list[tuple[str, dict]]:
 
     rows = [("compiled (default)", bench_step("rocker_bogie", "elastoplastic", steps, repeat))]
     code = ("import sys, json; sys.path.insert(0, 'benchmarks'); from run_benchmarks import bench_step; "
-            f"print(json.dumps(bench_step('rocker_bogie', 'elastoplastic', {steps}, {repeat})))")
+            f"print(json.dumps(bench_step('rocker_bogie', 'elastoplastic', {max(steps // 10, 20)}, 1)))")
     res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env=dict(os.environ, ROVER_SIM_JIT="0", PYTHONPATH=str(ROOT)), check=True)
     import json
-    rows.append(("ROVER_SIM_JIT=0", json.loads(res.stdout.strip().splitlines()[-1])))
+    rows.append(("ROVER_SIM_JIT=0 (interp.)", json.loads(res.stdout.strip().splitlines()[-1])))
     return rows
 
 
@@ -156,37 +153,22 @@ def main() -> None:
     ap.add_argument("--whole-step", action="store_true", help="also time the whole simulator step")
     a = ap.parse_args()
     print(machine_block())
+    mode = "compiled" if _jit.ENABLED else "interpreted (ROVER_SIM_JIT=0)"
+    print(f"\nkernels: {mode}")
     print(f"\n1. synthetic six wheels, evaluate + advance per step (min of {a.repeat} × {a.steps}):")
     print("                              wall µs   CPU µs")
     rows = {}
-    for label, name, compiled in (("bekker", "bekker", True),
-                                  ("elastoplastic NumPy", "elastoplastic", False),
-                                  ("elastoplastic compiled", "elastoplastic", True)):
+    for name in ("bekker", "elastoplastic"):
         law, state, steps = synthetic(name, a.steps)
-        if name == "bekker":
-            ev, adv = law.evaluate, law.advance
-            w, c = [], []
-            for _ in range(a.repeat):
-                s, w0, c0 = state, time.perf_counter(), time.thread_time()
-                for P, u in steps:
-                    s = adv(P, s, u, ev(P, s).lam_w)
-                w.append((time.perf_counter() - w0) / len(steps))
-                c.append((time.thread_time() - c0) / len(steps))
-            rows[label] = (min(w), min(c))
-        else:
-            rows[label] = time_chain(law, state, steps, compiled, a.repeat)
-        print(f"  {label:26s} {rows[label][0] * 1e6:8.1f} {rows[label][1] * 1e6:8.1f}")
-    t_np, t_jit = rows["elastoplastic NumPy"][1], rows["elastoplastic compiled"][1]
-    print(f"  compiled / NumPy: {t_jit / t_np:.3f} (×{t_np / t_jit:.1f} faster, CPU time); "
+        rows[name] = time_chain(law, state, steps, a.repeat)
+        print(f"  {name:26s} {rows[name][0] * 1e6:8.1f} {rows[name][1] * 1e6:8.1f}")
+    print(f"  elastoplastic / bekker: ×{rows['elastoplastic'][1] / rows['bekker'][1]:.1f} (CPU time); "
           f"{load()}")
 
     print("\n2. recorded rocker–bogie run (flat sand, t = 1.6–2.2 s, 600 steps), evaluate + advance:")
     law, start, steps = record_run()
-    w_np, c_np = time_chain(law, start, steps, False, a.repeat)
-    w_j, c_j = time_chain(law, start, steps, True, a.repeat)
-    print(f"  NumPy     {w_np * 1e6:8.1f} µs wall {c_np * 1e6:8.1f} µs CPU")
-    print(f"  compiled  {w_j * 1e6:8.1f} µs wall {c_j * 1e6:8.1f} µs CPU   "
-          f"(×{c_np / c_j:.1f} faster, CPU time); {load()}")
+    w_j, c_j = time_chain(law, start, steps, a.repeat)
+    print(f"  elastoplastic {w_j * 1e6:8.1f} µs wall {c_j * 1e6:8.1f} µs CPU; {load()}")
 
     if not a.no_compile:
         print("\n3. fresh process: import, first evaluate, first advance [s]")
@@ -199,7 +181,7 @@ def main() -> None:
               f"× {a.repeat}; split from the timing hook):")
         for label, r in whole_step(a.steps, a.repeat):
             sp = r["split"] or {}
-            print(f"  {label:20s} {r['us']:7.1f} µs/step (min {r['us_min']:.1f}, CPU "
+            print(f"  {label:26s} {r['us']:7.1f} µs/step (min {r['us_min']:.1f}, CPU "
                   f"{r['cpu_us']:.1f})  RTF {r['rtf']:5.2f}  law {sp.get('law', float('nan')):6.1f} µs"
                   f"  dynamics {sp.get('dynamics', float('nan')):5.1f} contact "
                   f"{sp.get('contact', float('nan')):5.1f} solve {sp.get('solve', float('nan')):5.1f}"

@@ -155,7 +155,7 @@ def print_step_table(rows: list[dict], n_steps: int, repeats: int) -> None:
           "fastest repeat; CPU µs: thread CPU time.\n"
           "   split: µs/step and share from the integrator's timing hook (Simulator.timing), median "
           "of the repeats; 'load': 1-min load average after the row.")
-    print("   targets (issue 8): rocker_bogie + bekker RTF ≥ 10; every rover and law RTF ≥ 5")
+    print("   targets (issue 14): rocker_bogie bekker RTF ≥ 40, elastoplastic ≥ 15; every rover × law RTF ≥ 10")
 
 
 # ------------------------------------------------------------------- 2. steady state
@@ -289,7 +289,7 @@ def bench_mujoco(n_steps: int, repeats: int) -> dict | None:
         mujoco.mj_step(model, data)
     data.ctrl[:] = target
     ours = {}
-    for law in ("coulomb", "ideal_rolling"):
+    for law in ("coulomb", "bekker", "elastoplastic", "ideal_rolling"):
         _, sim, q0, v0 = build_for("rocker_bogie", law)
         snap = settle(sim, q0, v0, SETTLE_S["rocker_bogie"])
         run_from(sim, *snap, min(50, n_steps), scn.record_every)     # warm caches
@@ -304,7 +304,7 @@ def bench_mujoco(n_steps: int, repeats: int) -> dict | None:
         for _ in range(n_steps):
             mujoco.mj_step(model, data)
 
-    rounds = {"mujoco": [], "coulomb": [], "ideal_rolling": []}
+    rounds = {"mujoco": [], **{law: [] for law in ours}}
     for _ in range(repeats):
         rounds["mujoco"].append(timed(mj, n_steps))
         for law, (sim, snap) in ours.items():   # simulate() runs n_steps + 1 steps
@@ -339,7 +339,7 @@ def print_mujoco(mj: dict | None) -> None:
     for law, r in mj["ours"].items():
         print(f"   rover_sim rocker_bogie {law:14s} h = {mj['h'] * 1e3:g} ms: CPU {r['cpu_us']:7.1f} µs/step "
               f"= {r['ratio']:5.2f} × MuJoCo (worst round {r['ratio_hi']:.2f} ×)")
-    print("   target: coulomb ≤ 5 × MuJoCo")
+    print("   target (issue 14): coulomb ≤ 2 × MuJoCo")
 
 
 # ------------------------------------------------------------------------------- main

@@ -35,7 +35,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from rover_sim.integrator import SimulationDiverged  # noqa: E402
+from rover_sim.simulator import SimulationDiverged  # noqa: E402
 from rover_sim.scenario import build, load_scenario  # noqa: E402
 from rover_sim.simulate import simulate  # noqa: E402
 
@@ -50,7 +50,8 @@ from machine import machine_block  # noqa: E402  (benchmarks/machine.py)
 def run(law: str, h: float, duration: float) -> dict:
     scn = load_scenario(SCENARIO, [f"sim.dt={h!r}", f"sim.duration={duration!r}",
                                    f"record.dt={max(h, 0.01)!r}"], law=law)
-    sim, q0, v0 = build(scn)
+    r = build(scn)
+    sim, q0, v0 = r.sim, r.q0, r.v0
     t0 = time.perf_counter()
     try:
         tr = simulate(sim, q0, v0, duration, record_every=scn.record_every)

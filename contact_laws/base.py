@@ -57,12 +57,21 @@ How to add a contact law
 7.  Add it to nothing else: the contract tests in ``tests/test_law_contract.py`` run over every
     registered law (shapes, finiteness, no mutation, unilateral normal force, friction cone,
     dissipation).  Add a physics test with a closed form or an independent computation.
-8.  Speed (optional): write it in NumPy first — that is the reference.  If a profile shows the
-    law's small-array calls dominate, add a loop kernel decorated with
-    :func:`contact_laws._jit.njit`, select it at call time with ``_jit.ENABLED`` (keep the NumPy
-    path for ``ROVER_SIM_JIT=0``), store numeric parameters as floats (:func:`as_floats`: an int
-    compiles a second version) and counts as ints (:func:`check_int`), check array shapes once (the kernel reads without bounds checks), and test it
-    against the NumPy path on random and edge-case problems (``tests/test_bekker_jit.py``).
+8.  Speed (optional): a built-in law is one kernel, not a NumPy version and a compiled twin.
+    Write the per-wheel arithmetic as loop kernels decorated with :func:`contact_laws._jit.njit`
+    (with ``ROVER_SIM_JIT=0`` they run interpreted: keep them valid plain Python), and have
+    ``evaluate`` / ``advance`` call them.  Then give the law a :meth:`ContactLaw.kernel`
+    returning a :class:`LawKernel`: two kernels with the uniform signatures documented there
+    (the step passes the contact's own buffers: ``sc`` rows in :data:`SCALARS` order), the
+    parameters as one float array (:func:`as_floats`; counts as ints via :func:`check_int`: an
+    int parameter would compile a second version), tables as one 2-D float array, and the state
+    packed in one float array (:meth:`ContactLaw.pack_state` / :meth:`ContactLaw.unpack_state`).
+    Add its three-line wrapper ``step_<law>`` to ``rover_sim/step.py`` (``FUSED``): the
+    simulator then runs the whole step after Pinocchio in one compiled call.
+    ``tests/test_step.py`` checks that fused step against the generic path and against a dense
+    KKT solve; the law's own oracle (``tests/test_<law>_oracle.py``) checks the kernel against
+    the equations, never against a second implementation.  Numerical constants (regularisations,
+    difference steps) go in :mod:`contact_laws.numerics`.
 """
 from __future__ import annotations
 
@@ -187,10 +196,11 @@ MODE_DYNAMICS = 2   # as explicit (G ignored: zero), given the step's Delassus W
 class LawKernel(NamedTuple):
     """A built-in law's compiled kernels and constants (checklist item 8).
 
-    ``evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask, target, uni)``
-    returns 0 or an error status, and writes its outputs (every entry of them: the step does not
-    clear them); ``advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next)``
-    writes the new state into ``st_next``.  ``st``: the law's state packed in one float64 array
+    ``evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G, mask, target,
+    uni)`` returns 0 or an error status, and writes its outputs (every entry of them: the step
+    does not clear them); it may leave a provisional new state in ``st_next`` (what it predicted),
+    which ``advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next)`` then
+    completes from the velocities and wrench actually applied.  ``st``: the law's state packed in one float64 array
     (``n_state`` entries; :meth:`ContactLaw.pack_state`).  ``rows``: for ``MODE_DYNAMICS``, the
     wrench components whose Delassus block the law reads (``W`` is then (k nw, k nw))."""
 
@@ -246,11 +256,12 @@ def kernel_evaluate(kern: LawKernel, problem: "ContactProblem", st: np.ndarray) 
         u_free = np.ascontiguousarray(problem.dyn.u_free(), dtype=float)
     else:
         W, u_free = np.zeros((0, 0)), np.zeros((nw, 6))
+    st = np.ascontiguousarray(st, dtype=float)
     status = kern.evaluate(float(problem.h), float(problem.gravity), kern.prm, kern.tab,
                            _per_wheel(problem.r, nw), _per_wheel(problem.b, nw), scalars(problem),
                            np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
-                           np.ascontiguousarray(problem.u_c, dtype=float), W, u_free,
-                           np.ascontiguousarray(st, dtype=float), lam, G, mask, target, uni)
+                           np.ascontiguousarray(problem.u_c, dtype=float), W, u_free, st,
+                           np.empty_like(st), lam, G, mask, target, uni)
     if status:
         raise FloatingPointError(f"law kernel status {status}")
     if kern.mode == MODE_ROWS:

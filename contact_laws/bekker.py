@@ -873,7 +873,7 @@ class BekkerLaw(ContactLaw):
 
 
 @_jit.njit
-def bekker_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask, target, uni):
+def bekker_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G, mask, target, uni):
     """``LawKernel.evaluate`` (contact_laws.base) of :class:`BekkerLaw`: :func:`_bekker_law_kernel`
     on the step's arrays; the three switches follow the kernel's parameters in ``prm``."""
     ext = np.empty((5, sc.shape[1]))

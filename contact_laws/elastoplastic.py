@@ -14,20 +14,24 @@ travel); x = r sin θ the horizontal position in a frame moving with the wheel c
     θ_f = arccos(1 − z/r)     θ_m = (c1 + c2 s) θ_f     θ_r = −rear_ratio · θ_f
     rim depth below the virgin surface     δ_rim(θ) = r (cos θ − cos θ_f)
 
-Two families of material points, per wheel (all arrays are (nw, N) or (nw, M): vectorised over
-wheels and points, no Python loop over either)
-----------------------------------------------------------------------------------------------
+Two families of material points, per wheel (state arrays (nw, N) and (nw, M))
+-------------------------------------------------------------------------------
 * ``N`` **soil points** (ground-attached, Lagrangian): a uniform lattice over x ∈ [−r, r] that is
   advected backwards by the wheel's forward motion, ``Δx = −v_x h``.  It is a ring buffer: a point
   leaving the window at the rear is dropped and re-enters at the front as virgin soil (or with the
   ``entry_precompaction`` of a rut), so the stress history is exact (no numerical diffusion of
   the peak stress that an Eulerian grid with interpolated advection would have).  Each holds the
   normal (compaction) state: the effective compression δ and the hardening variable ζ.
+  Point j sits at slot p_j = (j + φ) mod N, x/r = −1 + 2 p_j / N; a step moves the phase by
+  φ ← (φ − clip(v_x h / r, ±0.45) N/2) mod N.  A point whose x jumps by more than r in a step has
+  crossed the seam: it re-enters (``fresh``) with δ = δ_WR at its new position and the new
+  sinkage (below; δ_WR − Δz before the vertical increment) and ζ = ``entry_precompaction``.
 * ``M`` **rim points** (wheel-attached): a uniform lattice of angles that turns with the wheel,
-  ``Δθ = −ω h``, also a ring buffer.  Each holds the state of the thin shear band of soil the rim
+  ``Δθ = −ω h``, also a ring buffer: θ_j = −π/2 + (π/M)((j + ψ) mod M),
+  ψ ← (ψ − clip(ω h, ±0.45π) M/π) mod M; a point whose θ jumps by more than π/2 re-enters with
+  τ = κ = 0.  Each holds the state of the thin shear band of soil the rim
   entrains: the interface shear stress τ = (τ_t, τ_l) and the accumulated plastic shear
-  displacement κ.  Rim stresses are integrated on this lattice with
-  :func:`contact_laws.bekker.rim_wrench`.
+  displacement κ.  Rim stresses are integrated on this lattice as Wong–Reece do (Forces, below).
 
 Velocity field (the kinematic input; DESIGN: "driven by the wheel's generalized velocities")
 --------------------------------------------------------------------------------------------
@@ -40,8 +44,10 @@ The wheel centre moves with (v_x, v_y, v_z) and spins with ω.  The rim point at
 
        v_j = rω − v_x cos θ,      v_jl = −v_l
 
-   integrated on the rim points (the band travels with the rim), Δj = v_j h (v_j at the mid-step
-   angle; a point that enters the soil during the step slips over its part in contact).  In steady rolling
+   integrated on the rim points (the band travels with the rim), Δj = f_in v_j h with v_j at the
+   mid-step angle θ + ωh/2 (θ the end-of-step angle, ωh clipped as the lattice's step), and
+   f_in = clip((θ_f − dθ)/|ωh|, 0, 1): a point that enters the soil during the step slips over
+   its part in contact only.  In steady rolling
    this integrates exactly to Wong–Reece's j(θ) = r[(θ_f − θ) − (1 − s)(sin θ_f − sin θ)] and to
    Ishigami's j_y, because it *is* the displacement of the rim element since it entered the soil.
    The soil is taken at rest horizontally (as Wong–Reece do); vertically it follows the rim (the
@@ -63,7 +69,11 @@ The wheel centre moves with (v_x, v_y, v_z) and spins with ω.  The rim point at
 
    (the second branch maps the rear zone onto the front one, as the Wong–Reece rear branch does),
    with a smooth minimum ``smin(a, b) = (a + b − sqrt((a − b)² + ε²))/2``, ε = ``peak_smoothing``
-   × δ_rim(θ_m): the flow does not switch direction abruptly, so there is no kink at θ_m.  A soil
+   × δ_rim(θ_m) + 1e-12 m: the flow does not switch direction abruptly, so there is no kink at θ_m.  Θ is
+   clipped to [0, π] (beyond the mapped rear zone the rear branch is r(1 − cos θ_f)); the sinkage
+   to z ≤ 0.999 r and θ_m/θ_f to [0.05, 0.95] (both zones keep a length).  For a wheel travelling
+   backwards θ is replaced by dθ, d = ±1 the sign of the larger of rω and v_x in magnitude (+1 at
+   a tie): the zones mirror at once, as in ``bekker``.  A soil
    point receives *increments*: its advection through the flow field at the current sinkage and
    slip plus the rim's vertical penetration (δ_rim = r cos θ − r + z moves by exactly Δz),
 
@@ -118,8 +128,12 @@ rest: a parked wheel is held by the elastic band, with the stiffness k_s, up to 
 Remoulding in the backward-flow zone: soil entrained into the backward-flow zone is sheared at
 failure and loses its over-consolidation (critical-state reasoning: heavily sheared soil tends to
 the state that corresponds to its current compression).  Its hardening variable relaxes towards
-its current compression, ζ ← δ + (ζ − δ) exp(−ℓ/L_r), with ℓ = |Δx| + |Δj| the distance the soil
-has been moved and sheared in the step and L_r = ``remould_length``; σ then follows the virgin
+its current compression, ζ ← δ⁺ + (ζ − δ⁺) exp(−ℓ/L_r) where ζ > δ⁺, with ℓ = |Δx| + |Δj| =
+h(|v_x| + |rω − v_x cos θ|) the distance the soil has been moved and sheared in the step and
+L_r = ``remould_length``, at the points where dθ < θ_m and δ_rim > 0; δ⁺ = max(δ, 0) with δ the
+compression after the flow increment and before the vertical one Δz (soil that the flow carries
+out of the zone dilates back to its virgin state, while a rim that rises unloads it elastically
+like anywhere else: remoulding never pushes the wheel).  σ then follows the virgin
 curve down, not the stiff unloading line.  No flow, no remoulding: a wheel at rest (or a soil
 point outside the backward-flow zone) unloads elastically and keeps its memory.
 
@@ -129,24 +143,32 @@ Return mapping (stable at any step; h = 1–2 ms used in the tests):
   the return is exact for any increment; then σ = clip(σ_tr, 0, p_c) (no tension).
 * Shear: predictor τ_tr = τ + k_s Δj; if |τ_tr| > m(κ)(c + σ tan φ) a radial return in the
   (τ_t, τ_l) plane with Δκ from  |τ_tr| − k_s Δκ = (c + σ tanφ) m(κ + Δκ)  (g convex decreasing: Newton
-  from Δκ = 0 converges monotonically; the code takes ``_NEWTON`` = 2 steps: k_s ≫ H' makes the
-  first nearly exact).
+  from Δκ = 0 converges monotonically, quadratically: after a step u the error left is
+  ≤ C u², C = τ_f/(2K²k_s) (g''/2|g'|); the code stops when C u² ≤ 1e-16 Δκ, at most ``_NEWTON``
+  = 8 steps.  k_s ≫ H' makes the first nearly exact: two steps at millisecond steps, three on a
+  large slip increment (Δj ~ 0.2 K, where two left τ off the surface by 1e-9 τ_f)).
 * The two surfaces interact only through σ in f_s, and f_c does not depend on τ, so the staggered
   return (cap, then shear with the new σ) is the exact two-surface return, not an approximation.
 
 Forces (same wrench and convention as every law, DESIGN §3): σ of the soil points is
-interpolated linearly to the rim points, and
+interpolated linearly in x to the rim points (constant beyond the outermost soil point, never
+across the ring seam); a rim point touches the soil where that σ > 0 and cos θ > cos θ_f (τ = κ = 0
+elsewhere), and with w = π/M
 
     F_n = r b Σ w (σ cos θ + τ_t sin θ) − c_z v_n      F_t = r b Σ w (τ_t cos θ − σ sin θ)
     T   = r² b Σ w τ_t                                   F_l = r b Σ w τ_l
-    lam_w = [F_t, F_l, max(F_n, 0), 0, r F_t − T, 0]
+    lam_w = [F_t, F_l, max(F_n, 0), 0, r F_t − T, 0]       (0 for a wheel not in contact)
 
 The forces are those of the state *predicted at the end of the step* with the current velocities
 (z⁺ = z − h v_n, points moved by h·v), as :mod:`contact_laws.bekker` does, so that with
 G = ∂lam_w/∂u_c the step applies the end-of-step force to first order (Baraff–Witkin):
 
-    G[2,2] = −(c_z + h ∂F_n/∂z),   ∂F_n/∂z = b Σ_soil k_tan Δx   (∂δ/∂z = 1; k_tan = n p_c/ζ on the cap, k_n inside)
-    G[{0,4,1},{0,4,1}]  from the shear tangent (elastic k_s, elastoplastic k_s H'/(k_s + H'))
+    G[2,2] = −(c_z + h ∂F_n/∂z),   ∂F_n/∂z = b Σ_soil k_tan Δx   (∂δ/∂z = 1, Δx = 2r/N, over σ > 0;
+             k_tan = min(n p_c/ζ, k_n) on the cap, σ ≥ p_c (1 − 1e-9); k_n inside)
+    G[{0,4,1},{0,4,1}]  from the shear tangent k_st (elastic k_s, elastoplastic k_s H'/(k_s + H'),
+             H' = τ_f exp(−κ/K)/K): ∂τ_t/∂v_j = ∂τ_l/∂v_jl = h k_st, with ∂v_j/∂v_t = −cos θ,
+             ∂v_j/∂ω_l = r(1 − cos θ), ∂v_jl/∂v_l = −1 (v_x = v_t + r ω_l); σ, f_in and the
+             mid-step rotation are held fixed
 
 and the damping c_z = ``damping`` + 2 ζ_d sqrt(k_z F_n / g) (ζ_d = ``damping_ratio``, the same
 Hunt–Crossley-like form as ``bekker``, so the two laws are compared with the same numerical
@@ -161,16 +183,16 @@ registered positions, so the sum over steps telescopes to the true path up to h�
 ``advance`` never mutates its inputs, and is deterministic (the cache of the last ``evaluate`` is a
 pure optimisation).
 
-Compiled path (``contact_laws._jit``).  ``evaluate`` / ``advance`` run two Numba kernels,
-``_predict_kernel`` (the prediction, the wrench, G and the extras: one pass per wheel over its N
-soil and M rim points) and ``_advance_kernel`` (the registration with ``u_next`` and the seam
-resets, in place on the predicted arrays, which nobody else holds); ``evaluate_numpy`` /
-``advance_numpy`` are the vectorised NumPy reference, and the fallback when ``_jit.ENABLED`` is
-false.  Same equations in the same order: the two agree to round-off (libm's asin, acos, exp, pow
-differ from NumPy's in the last bit; the sums run in another order), 1e-12 relative to the force
-and stress scales (tests/test_elastoplastic_jit.py).  The kernels skip only work whose result is
-exactly known: the shear return of rim points off the soil (τ = κ = 0), the Newton iterations
-of elastic ones (Δκ = 0), cos 0, 0ⁿ, fmod of a lattice position that needs no wrapping.
+Implementation (``contact_laws._jit``).  ``evaluate`` / ``advance`` run two loop kernels,
+``_predict_kernel`` (the prediction, the wrench, G, the extras and the rim samples: one pass per
+wheel over its N soil and M rim points) and ``_advance_kernel`` (the registration with ``u_next``
+and the seam resets, in place on the predicted arrays, which nobody else holds).  Numba compiles
+them; with ``ROVER_SIM_JIT=0`` the same functions run interpreted (slowly, for debugging).  There
+is no second implementation: ``tests/test_elastoplastic_oracle.py`` checks the kernels against
+slow per-point oracles written from the equations above, and against closed forms.  The kernels
+skip only work whose result is exactly known: the shear return of rim points off the soil
+(τ = κ = 0), the Newton iterations of elastic ones (Δκ = 0), cos 0, 0ⁿ, fmod of a lattice
+position that needs no wrapping.
 
 What is inherited from Wong–Reece, and what is not
 --------------------------------------------------
@@ -237,17 +259,16 @@ from typing import Any
 import numpy as np
 
 from . import _jit
-from .base import (ContactLaw, ContactProblem, LawOutput, check_int, check_range,
-                   param, register)
+from .base import (MODE_EXPLICIT, SC_SLIP, SC_Z, ContactLaw, ContactProblem, LawKernel,
+                   LawOutput, check_int, check_range, param, register)
 from .soil import Soil, require_soil
-
-from .bekker import rim_wrench          # Wong–Reece integration of rim samples (shared)
 
 __all__ = ["ElastoplasticLaw", "ElastoplasticState", "flow_field"]
 
 _RATIO_MIN, _RATIO_MAX = 0.05, 0.95   # θ_m/θ_f kept inside the arc (both zones have length)
 _Z_MAX = 0.999                        # z/r cap: θ_f < π/2, the window x ∈ [−r, r] holds the arc
-_NEWTON = 2                           # Newton steps of the shear return (k_s ≫ H': 1 is ~exact)
+_NEWTON = 8                           # at most, Newton steps of the shear return (2–3 are taken)
+_NEWTON_RTOL = 1e-16                  # its stop: the error left (C u², module doc) below this × Δκ
 
 
 @dataclass(frozen=True)
@@ -276,44 +297,18 @@ class ElastoplasticState:
     kappa: Any = None
 
 
-class _Zone:
-    """Per-wheel constants of the flow field at one sinkage (all (nw, 1))."""
-
-    __slots__ = ("r", "cos_f", "th_f", "th_r", "th_m", "A", "eps")
-
-    def __init__(self, z, ratio, r, rear_ratio, peak_smoothing):
-        z = np.clip(z, 0.0, _Z_MAX * r)
-        self.r = r[:, None]
-        self.cos_f = (1.0 - z / r)[:, None]
-        self.th_f = np.arccos(self.cos_f)
-        self.th_r = -rear_ratio * self.th_f
-        self.th_m = ratio[:, None] * self.th_f
-        self.A = (self.th_f - self.th_m) / np.maximum(self.th_m - self.th_r, 1e-12)
-        self.eps = peak_smoothing * self.r * np.maximum(np.cos(self.th_m) - self.cos_f, 0.0) + 1e-12
-
-
-def _field(th, cos_t, d, zn: _Zone):
-    """δ_WR (the compression field) and δ_rim at angles ``th`` (cos θ given), shapes broadcast."""
-    delta_rim = zn.r * (cos_t - zn.cos_f)
-    Theta = np.clip(zn.th_f - (d * th - zn.th_r) * zn.A, 0.0, math.pi)
-    delta_rear = zn.r * (np.cos(Theta) - zn.cos_f)
-    diff = delta_rim - delta_rear
-    # smooth minimum (≤ min(δ_rim, δ_rear)): the flow turns round over ε, no kink at θ_m
-    return 0.5 * (delta_rim + delta_rear - np.sqrt(diff * diff + zn.eps * zn.eps)), delta_rim
-
-
 def flow_field(theta, z, s, r, soil: Soil, d=1.0, rear_ratio=0.0, peak_smoothing=0.3):
     """Compression field δ_WR(θ) [m] of the deformation zone and the rim depth δ_rim (module doc).
 
     ``theta`` (nw, k) [rad]; ``z`` [m], ``s`` [-], ``r`` [m], ``d`` (±1, direction of travel) scalars
     or (nw,).  Negative values: not reached by the rim.  Public for tests and plots; no state.
+    Computed by the kernels' own field function (``_zone``, ``_field_at``).
     """
-    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    theta = np.ascontiguousarray(np.atleast_2d(np.asarray(theta, dtype=float)))
     nw = theta.shape[0]
-    z, s, r, d = (np.broadcast_to(np.asarray(a, dtype=float), (nw,)) for a in (z, s, r, d))
-    ratio = np.clip(soil.c1 + soil.c2 * s, _RATIO_MIN, _RATIO_MAX)
-    zn = _Zone(z, ratio, r, rear_ratio, peak_smoothing)
-    return _field(theta, np.cos(theta), d[:, None], zn)
+    z, s, r, d = (np.array(np.broadcast_to(np.asarray(a, dtype=float), (nw,))) for a in (z, s, r, d))
+    return _flow_field_kernel(theta, z, s, r, d, float(soil.c1), float(soil.c2),
+                              float(rear_ratio), float(peak_smoothing))
 
 
 @register("elastoplastic")
@@ -361,8 +356,7 @@ class ElastoplasticLaw(ContactLaw):
             object.__setattr__(self, name, check_int(name, getattr(self, name), 8, 4096))
         check_range("damping_ratio", self.damping_ratio, 0.0, 100.0)
         check_range("damping", self.damping, 0.0)
-        object.__setattr__(self, "_cache", None)        # last evaluate, NumPy path
-        object.__setattr__(self, "_jit_cache", None)    # last evaluate, compiled path
+        object.__setattr__(self, "_cache", None)        # the last evaluate (problem, state, result)
         object.__setattr__(self, "_consts", self._kernel_constants())
 
     def k_n(self, b):
@@ -376,7 +370,7 @@ class ElastoplasticLaw(ContactLaw):
         return self.E / (2.0 * (1.0 + self.nu)) / self.shear_band
 
     def _kernel_constants(self) -> np.ndarray:
-        """The law and soil constants of the compiled kernels, indexed by the ``_C_*`` names."""
+        """The law and soil constants of the kernels, indexed by the ``_C_*`` names."""
         soil, E, nu = self.soil, self.E, self.nu
         C = np.empty(_C_SIZE)
         C[_C_C1], C[_C_C2] = soil.c1, soil.c2
@@ -393,165 +387,60 @@ class ElastoplasticLaw(ContactLaw):
     def initial_state(self, nw: int) -> ElastoplasticState:
         return ElastoplasticState(ready=False, nw=int(nw))
 
-    # ------------------------------------------------------------------ lattices
-    def _soil_xi(self, phi):
-        """x/r ∈ [−1, 1) of the soil points for phase ``phi`` (nw,): slot p = (j + φ) mod N."""
-        N = self.n_soil
-        return -1.0 + (2.0 / N) * np.mod(np.arange(N)[None, :] + phi[:, None], N)
+    def kernel(self) -> LawKernel:
+        return _kernel_spec(self)
 
-    def _rim_theta(self, psi):
-        M = self.n_rim
-        return -0.5 * math.pi + (math.pi / M) * np.mod(np.arange(M)[None, :] + psi[:, None], M)
+    def pack_state(self, state: ElastoplasticState, nw: int):
+        """The packed state (layout above :func:`elastoplastic_evaluate`); None while the state
+        is not ready (its first evaluate needs the wheel geometry: the step then takes the
+        generic path once)."""
+        if not state.ready:
+            return None
+        parts = []
+        for name, shape in _state_fields(nw, self.n_soil, self.n_rim):
+            parts.append(np.asarray(getattr(state, name), dtype=float).reshape(-1))
+        return np.concatenate(parts)
 
-    def _ratio(self, s):
-        return np.clip(self.soil.c1 + self.soil.c2 * s, _RATIO_MIN, _RATIO_MAX)
+    def unpack_state(self, st, nw: int) -> ElastoplasticState:
+        st = np.asarray(st, dtype=float)
+        kw, o = {}, 0
+        for name, shape in _state_fields(nw, self.n_soil, self.n_rim):
+            n = int(np.prod(shape))
+            kw[name] = st[o:o + n].reshape(shape).copy()
+            o += n
+        kw["fresh"] = kw["fresh"] != 0.0
+        return ElastoplasticState(ready=True, nw=nw, **kw)
 
     def _init(self, problem: ContactProblem) -> ElastoplasticState:
+        """The state of the first evaluate, once the wheel geometry is known.
+
+        Soil already under a wheel that starts sunk was pressed in at rest: virgin-loaded to the
+        rim depth, symmetric (no flow zones without motion), so a wheel at rest feels no F_t."""
         nw = problem.nw
-        r, b, _, _ = _geometry(problem)
+        r = _per_wheel(problem.r, nw)
+        b = _per_wheel(problem.b, nw)
         z = np.maximum(np.asarray(problem.z, dtype=float), 0.0)
-        phi = np.zeros(nw)
-        xi = self._soil_xi(phi)
-        # soil already under a wheel that starts sunk was pressed in at rest: virgin-loaded to the
-        # rim depth, symmetric (no flow zones without motion), so a wheel at rest feels no F_t
+        N, M = self.n_soil, self.n_rim
+        xi = -1.0 + (2.0 / N) * np.arange(N)[None, :]                 # x/r at phase 0
         field = r[:, None] * (np.sqrt(1.0 - xi * xi) - 1.0) + np.minimum(z, _Z_MAX * r)[:, None]
         zeta = np.maximum(np.maximum(field, 0.0), self.entry_precompaction)
         k_b = (self.soil.k_c / b + self.soil.k_phi)[:, None]
         sigma = np.where(field > 0.0, k_b * np.maximum(field, 0.0) ** self.soil.n, 0.0)
-        M = self.n_rim
-        return ElastoplasticState(ready=True, nw=nw, phi=phi, z=z, fresh=np.zeros(xi.shape, bool),
-                                  delta=field, zeta=zeta, sigma=sigma, psi=np.zeros(nw),
-                                  tau=np.zeros((nw, M, 2)), kappa=np.zeros((nw, M)))
+        return ElastoplasticState(ready=True, nw=nw, phi=np.zeros(nw), z=z,
+                                  fresh=np.zeros((nw, N), bool), delta=field, zeta=zeta,
+                                  sigma=sigma, psi=np.zeros(nw), tau=np.zeros((nw, M, 2)),
+                                  kappa=np.zeros((nw, M)))
 
-    # ------------------------------------------------------------------ one step of the update
-    def _predict(self, problem: ContactProblem, st: ElastoplasticState) -> dict:
-        """The state at the end of the step moved with the problem's velocities u_c (forces, G)."""
-        soil = self.soil
-        r, b, u_c, s = _geometry(problem)
-        h = float(problem.h)
-        N = self.n_soil
-        v_x, _, _, omega = _centre_velocity(u_c, r)
-        d = np.where(np.where(np.abs(r * omega) >= np.abs(v_x), r * omega, v_x) >= 0.0, 1.0, -1.0)
-        z_new = np.maximum(np.asarray(problem.z, dtype=float) - h * u_c[:, 2], 0.0)
-        ratio = self._ratio(s)
-        phi_new, psi_new, dth = self._phases(st, v_x, omega, h, r)
-
-        # --- soil points: velocity-field increment of compression, remoulding, cap return
-        xi_new = self._soil_xi(phi_new)
-        xi_old = self._soil_xi(st.phi)
-        fresh = st.fresh | (np.abs(xi_new - xi_old) > 1.0)          # crossed the ring seam
-        xi_old = np.where(fresh, xi_new, xi_old)
-        cos_new = np.sqrt(1.0 - xi_new * xi_new)
-        th_new = np.arcsin(xi_new)
-        zn_new = _Zone(z_new, ratio, r, self.rear_ratio, self.peak_smoothing)
-        dcol = d[:, None]
-        f_new, d_rim = _field(th_new, cos_new, dcol, zn_new)
-        f_old, _ = _field(np.arcsin(xi_old), np.sqrt(1.0 - xi_old * xi_old), dcol, zn_new)
-        # increment = advection through the flow field at the new sinkage + the rim's vertical
-        # penetration (δ_rim = r cos θ − r + z moves by exactly Δz): at rest only the latter acts
-        dz_step = (z_new - st.z)[:, None]
-        delta_a = np.where(fresh, f_new - dz_step, st.delta + (f_new - f_old))   # after the flow
-        zeta = np.where(fresh, self.entry_precompaction, st.zeta)
-        # remoulding in the backward-flow zone: ζ → δ over the path |Δx| + |Δj| (module doc).
-        # It acts on the compression left by the flow only, before the vertical increment: soil
-        # that the flow carries out of the zone dilates back to its virgin state, while a rim that
-        # rises unloads it elastically like anywhere else (remoulding never pushes the wheel).
-        path = h * (np.abs(v_x)[:, None] + np.abs((r * omega)[:, None] - v_x[:, None] * cos_new))
-        back = (dcol * th_new < zn_new.th_m) & (d_rim > 0.0)
-        apos = np.maximum(delta_a, 0.0)
-        relax = np.exp(-path / self.remould_length)
-        zeta = np.where(back & (zeta > apos), apos + (zeta - apos) * relax, zeta)
-        delta = np.minimum(delta_a + dz_step, d_rim)
-        dpos = np.maximum(delta, 0.0)
-        # cap: elastic predictor, return in closed form (ζ' = δ, the Bekker calibration), no tension
-        n = soil.n
-        k_b = (soil.k_c / b + soil.k_phi)[:, None]
-        k_n = self.k_n(b)[:, None]
-        p_c = k_b * zeta ** n
-        sig_tr = k_n * (delta - zeta) + p_c                          # k_n (δ − z_p(ζ))
-        loading = sig_tr > p_c
-        zeta = np.where(loading, delta, zeta)
-        p_c = np.where(loading, k_b * dpos ** n, p_c)
-        sigma = np.clip(sig_tr, 0.0, p_c)
-
-        # --- rim points: σ interpolated from the soil lattice, band shear return
-        th_rim = self._rim_theta(psi_new)
-        sin_rim, cos_rim = np.sin(th_rim), np.cos(th_rim)
-        q = (sin_rim + 1.0) * (0.5 * N)                              # slot coordinate of x_rim
-        u = q - phi_new[:, None]
-        fl = np.floor(u)
-        frac = u - fl
-        j_lo = np.mod(fl, N).astype(np.intp)
-        j_hi = j_lo + 1
-        j_hi[j_hi == N] = 0
-        s_lo = np.take_along_axis(sigma, j_lo, axis=1)
-        s_hi = np.take_along_axis(sigma, j_hi, axis=1)
-        pos_lo = q - frac                                            # never across the ring seam
-        s_hi = np.where(pos_lo + 1.0 >= N, s_lo, s_hi)
-        sig_rim = (1.0 - frac) * s_lo + frac * s_hi
-        touch = (sig_rim > 0.0) & (cos_rim > zn_new.cos_f)
-        sig_rim = np.where(touch, sig_rim, 0.0)                      # the rim above the soil: none
-
-        rw = (r * omega)[:, None]
-        # band slip velocity (module doc) at the mid-step angle: second order in h
-        hc, hs = np.cos(0.5 * dth)[:, None], np.sin(0.5 * dth)[:, None]
-        v_j = rw - v_x[:, None] * (cos_rim * hc - sin_rim * hs)     # cos(θ + Δθ/2)
-        tau_old, kap = st.tau, st.kappa
-        rim_wrapped = np.abs(th_rim - self._rim_theta(st.psi)) > 0.5 * math.pi
-        if rim_wrapped.any():                                        # re-entered: a fresh band
-            tau_old = np.where(rim_wrapped[..., None], 0.0, tau_old)
-            kap = np.where(rim_wrapped, 0.0, kap)
-        K = soil.K
-        k_s = self.k_s()
-        tau_f = np.where(touch, soil.cohesion + sig_rim * math.tan(soil.friction_angle), 0.0)
-        # a rim point that entered the soil during the step slips only over the part in contact
-        f_in = np.clip((zn_new.th_f - dcol * th_rim) / np.maximum(np.abs(dth), 1e-12)[:, None],
-                       0.0, 1.0)
-        kh = (k_s * h) * f_in
-        tt = tau_old[..., 0] + kh * v_j
-        tl = tau_old[..., 1] - kh * u_c[:, 1:2]     # lateral slip = v_l of C (module doc)
-        tn = np.hypot(tt, tl)
-        e0 = np.exp(-kap / K)
-        yielding = tn > tau_f * (1.0 - e0)
-        dk = np.zeros_like(tn)
-        e = e0
-        for _ in range(_NEWTON):  # g(Δκ) = |τ_tr| − k_s Δκ − τ_f m(κ+Δκ): convex, Newton from the left
-            g = tn - k_s * dk - tau_f * (1.0 - e)
-            dk = np.maximum(dk + g / (k_s + tau_f * e / K), 0.0)
-            e = e0 * np.exp(-dk / K)
-        dk = np.where(yielding, np.minimum(dk, tn / k_s), 0.0)
-        scale = np.where(touch, 1.0 - k_s * dk / np.maximum(tn, 1e-300), 0.0)
-        tau = np.stack((tt * scale, tl * scale), axis=-1)
-        kappa = np.where(touch, kap + dk, 0.0)
-
-        # --- tangents for G
-        k_plast = np.where(zeta > 0.0, n * p_c / np.maximum(zeta, 1e-300), k_n)
-        on_cap = sigma >= p_c * (1.0 - 1e-9)
-        k_tan = np.where(sigma > 0.0, np.where(on_cap, np.minimum(k_plast, k_n), k_n), 0.0)
-        k_z = b * (2.0 * r / N) * k_tan.sum(-1)                      # ∂δ/∂z = 1 under the rim
-        Hp = tau_f * e / K                                           # e = exp(−κ_new/K) where yielding
-        k_st = np.where(touch, np.where(yielding, k_s * Hp / (k_s + Hp), k_s), 0.0)
-        return dict(delta=delta, zeta=zeta, sigma=sigma, tau=tau, kappa=kappa, th_rim=th_rim,
-                    sin_rim=sin_rim, cos_rim=cos_rim, sig_rim=sig_rim, k_z=k_z, k_st=k_st,
-                    z_new=z_new, th_f=zn_new.th_f[:, 0], th_m=zn_new.th_m[:, 0])
-
-    def _phases(self, st, v_x, omega, h, r):
-        """Lattice phases after moving by h·v: soil back by v_x h, rim back by ω h (ring buffers)."""
-        N, M = self.n_soil, self.n_rim
-        # cap the motion per step below half a window (the seam test needs it; ≫ any rover speed)
-        dx = np.clip(v_x * h / r, -0.45, 0.45)
-        dth = np.clip(omega * h, -0.45 * math.pi, 0.45 * math.pi)
-        return np.mod(st.phi - dx * (0.5 * N), N), np.mod(st.psi - dth * (M / math.pi), M), dth
+    def _predict(self, problem: ContactProblem, st: ElastoplasticState):
+        """``_predict_kernel`` on (problem, st): the tuple documented there."""
+        return _predict_kernel(self._consts, *_kernel_inputs(problem), st.phi, st.z, st.fresh,
+                               st.delta, st.zeta, st.psi, st.tau, st.kappa)
 
     # ------------------------------------------------------------------ interface
     def evaluate(self, problem: ContactProblem, state: ElastoplasticState) -> LawOutput:
-        if not _jit.ENABLED:
-            return self.evaluate_numpy(problem, state)
         st = state if state.ready else self._init(problem)
-        args = _kernel_inputs(problem)
-        upd = _predict_kernel(self._consts, *args, st.phi, st.z, st.fresh, st.delta, st.zeta,
-                              st.psi, st.tau, st.kappa)
-        object.__setattr__(self, "_jit_cache", (problem, state, upd))   # as evaluate_numpy
+        upd = self._predict(problem, st)
+        object.__setattr__(self, "_cache", (problem, state, upd))   # pure optimisation for advance
         ext = upd[7]
         extras = {"theta_f": ext[0], "theta_m": ext[1], "sigma_max": ext[2],
                   "damping_coefficient": ext[3], "stiffness_z": ext[4],
@@ -560,16 +449,13 @@ class ElastoplasticLaw(ContactLaw):
 
     def advance(self, problem: ContactProblem, state: ElastoplasticState, u_next: np.ndarray,
                 lam_applied: np.ndarray) -> ElastoplasticState:
-        if not _jit.ENABLED:
-            return self.advance_numpy(problem, state, u_next, lam_applied)
         st = state if state.ready else self._init(problem)
-        cache = self._jit_cache
-        object.__setattr__(self, "_jit_cache", None)
+        cache = self._cache
+        object.__setattr__(self, "_cache", None)
         if cache is not None and cache[0] is problem and cache[1] is state:
             upd = cache[2]
         else:
-            upd = _predict_kernel(self._consts, *_kernel_inputs(problem), st.phi, st.z, st.fresh,
-                                  st.delta, st.zeta, st.psi, st.tau, st.kappa)
+            upd = self._predict(problem, st)
         delta, zeta, sigma, tau, kappa = upd[:5]
         # the predicted arrays belong to nobody else (evaluate returned only lam, G and reductions):
         # the kernel applies the seam resets to them in place and they become the new state
@@ -580,120 +466,24 @@ class ElastoplasticLaw(ContactLaw):
         return ElastoplasticState(ready=True, nw=st.nw, phi=phi, z=z, fresh=fresh, delta=delta,
                                   zeta=zeta, sigma=sigma, psi=psi, tau=tau, kappa=kappa)
 
-    def evaluate_numpy(self, problem: ContactProblem, state: ElastoplasticState) -> LawOutput:
-        """:meth:`evaluate` in NumPy (the reference of ``_predict_kernel``)."""
-        st = state if state.ready else self._init(problem)
-        upd = self._predict(problem, st)
-        object.__setattr__(self, "_cache", (problem, state, upd))   # pure optimisation for advance
-        nw = problem.nw
-        r, b, u_c, _ = _geometry(problem)
-        h = float(problem.h)
-        g = float(problem.gravity)
-        w = math.pi / self.n_rim
-        sig, tau_t, tau_l = upd["sig_rim"], upd["tau"][..., 0], upd["tau"][..., 1]
-        F_t, F_n, T = rim_wrench(upd["th_rim"], w, sig, tau_t, r, b)
-        F_l = r * b * w * tau_l.sum(-1)
-        contact = np.asarray(problem.in_contact, dtype=bool)
-        on = contact.astype(float)
-        k_z = upd["k_z"]
-        c_z = self.damping + 2.0 * self.damping_ratio * np.sqrt(
-            np.maximum(k_z, 0.0) * np.maximum(F_n, 0.0) / max(g, 1e-12))
-        v_n = u_c[:, 2]
-        F_n_out = F_n - c_z * v_n
-        pushing = (F_n_out > 0.0) & contact
-        lam = np.zeros((nw, 6))
-        lam[:, 0] = on * F_t
-        lam[:, 1] = on * F_l
-        lam[:, 2] = np.where(pushing, F_n_out, 0.0)
-        lam[:, 4] = on * (r * F_t - T)
-        # G = ∂lam_w/∂u_c: normal row from the cap tangent, tangential rows from the band tangent.
-        # v_j = rω − v_x cos θ with v_x = v_t + r ω_l:  ∂v_j/∂v_t = −cos θ,  ∂v_j/∂ω_l = r (1 − cos θ)
-        G = np.zeros((nw, 6, 6))
-        G[:, 2, 2] = np.where(pushing, -(c_z + h * k_z), 0.0)
-        wk = (w * h) * upd["k_st"]
-        c = upd["cos_rim"]
-        wkc = wk * c
-        S_cc, S_c, S_1 = (wkc * c).sum(-1), wkc.sum(-1), wk.sum(-1)
-        rb = r * b
-        dFt_dvt = -rb * S_cc
-        dFt_dwl = rb * r * (S_c - S_cc)
-        dT_dvt = -rb * r * S_c
-        dT_dwl = rb * r * r * (S_1 - S_c)
-        G[:, 0, 0] = dFt_dvt
-        G[:, 0, 4] = dFt_dwl
-        G[:, 4, 0] = r * dFt_dvt - dT_dvt
-        G[:, 4, 4] = r * dFt_dwl - dT_dwl
-        G[:, 1, 1] = -rb * S_1                                       # v_jl = −v_l
-        G *= on[:, None, None]
-        extras = {"theta_f": upd["th_f"], "theta_m": upd["th_m"],
-                  "sigma_max": upd["sigma"].max(axis=1), "damping_coefficient": c_z,
-                  "stiffness_z": k_z, "sinkage_predicted": upd["z_new"],
-                  "max_compaction": np.maximum(upd["zeta"], 0.0).max(axis=1)}
-        return LawOutput(lam_w=lam, G=G, extras=extras)
-
-    def advance_numpy(self, problem: ContactProblem, state: ElastoplasticState, u_next: np.ndarray,
-                      lam_applied: np.ndarray) -> ElastoplasticState:
-        """:meth:`advance` in NumPy (the reference of ``_advance_kernel``)."""
-        st = state if state.ready else self._init(problem)
-        cache = getattr(self, "_cache", None)
-        if cache is not None and cache[0] is problem and cache[1] is state:
-            upd = cache[2]
-        else:
-            upd = self._predict(problem, st)
-        object.__setattr__(self, "_cache", None)
-        # register the lattices and the sinkage with the end-of-step velocities
-        r, _, _, _ = _geometry(problem)
-        u = np.asarray(u_next, dtype=float)
-        h = float(problem.h)
-        v_x, _, _, omega = _centre_velocity(u, r)
-        phi, psi, _ = self._phases(st, v_x, omega, h, r)
-        z = np.maximum(np.asarray(problem.z, dtype=float) - h * u[:, 2], 0.0)
-        # points that crossed the seam in the true motion restart virgin / with a fresh band
-        fresh = np.abs(self._soil_xi(phi) - self._soil_xi(st.phi)) > 1.0
-        rim_fresh = np.abs(self._rim_theta(psi) - self._rim_theta(st.psi)) > 0.5 * math.pi
-        return ElastoplasticState(
-            ready=True, nw=st.nw, phi=phi, z=z, fresh=fresh, delta=upd["delta"],
-            zeta=np.where(fresh, self.entry_precompaction, upd["zeta"]),
-            sigma=np.where(fresh, 0.0, upd["sigma"]), psi=psi,
-            tau=np.where(rim_fresh[..., None], 0.0, upd["tau"]),
-            kappa=np.where(rim_fresh, 0.0, upd["kappa"]))
-
     # ------------------------------------------------------------------ diagnostics
     def rim_stresses(self, problem: ContactProblem, state: ElastoplasticState):
-        """(θ, σ, τ_t) [rad, Pa, Pa] at the rim points of the predicted end-of-step state, sorted by θ."""
+        """(θ, σ, τ_t) [rad, Pa, Pa] at the rim points of the predicted end-of-step state, sorted by θ.
+
+        σ is the soil stress interpolated to the rim point (0 off the soil), as the forces use it."""
         st = state if state.ready else self._init(problem)
         upd = self._predict(problem, st)
-        th, sig, tau = upd["th_rim"], upd["sig_rim"], upd["tau"][..., 0]
+        th, sig, tau = upd[8][..., 0], upd[8][..., 1], upd[3][..., 0]
         order = np.argsort(th, axis=1)
         return (np.take_along_axis(th, order, 1), np.take_along_axis(sig, order, 1),
                 np.take_along_axis(tau, order, 1))
 
 
-def _geometry(problem: ContactProblem):
-    nw = problem.nw
-    r = np.broadcast_to(np.asarray(problem.r, dtype=float), (nw,))
-    b = np.broadcast_to(np.asarray(problem.b, dtype=float), (nw,))
-    u_c = np.asarray(problem.u_c, dtype=float)
-    s = np.clip(np.asarray(problem.slip, dtype=float), -1.0, 1.0)
-    return r, b, u_c, s
-
-
-def _centre_velocity(u_c, r):
-    """Wheel-centre velocity from the rim-point velocity at C: v_centre = v_C + ω × (r n).
-
-    In C = (t, l, n): ω_l l × r n = r ω_l t and ω_t t × r n = −r ω_t l (DESIGN §3).
-    Returns v_x (along t), v_y (along l), v_z (along n), ω (= ω_l, the spin).
-    """
-    return u_c[:, 0] + r * u_c[:, 4], u_c[:, 1] - r * u_c[:, 3], u_c[:, 2], u_c[:, 4]
-
-
-# ------------------------------------------------------------------------------ compiled path
-# The kernels below are the loop-level twins of ``_predict`` + ``evaluate_numpy`` and of
-# ``advance_numpy``: one pass per wheel over its N soil and M rim points, scalar math in the same
-# order as the NumPy expressions (so the two paths differ by round-off only: the libm and NumPy
-# transcendental functions differ in the last bit, and sums run in another order).  Rim points off
-# the soil (σ = 0 or above the surface) carry no stress by construction (τ = κ = 0, k_st = 0), so
-# their shear return is skipped, which is exact.  Used when ``_jit.ENABLED``.
+# ------------------------------------------------------------------------------ kernels
+# One pass per wheel over its N soil and M rim points, scalar math.  Rim points off the soil
+# (σ = 0 or above the surface) carry no stress by construction (τ = κ = 0, k_st = 0), so their
+# shear return is skipped, which is exact.  Compiled by Numba, or run as plain Python with
+# ROVER_SIM_JIT=0 (so: no Numba-only construct below).
 
 # the constants vector of ``ElastoplasticLaw._kernel_constants``
 (_C_C1, _C_C2, _C_REAR, _C_PEAK, _C_ENTRY, _C_REMOULD, _C_N, _C_KC, _C_KPHI, _C_COH, _C_TANPHI,
@@ -704,7 +494,7 @@ def _per_wheel(a, nw: int) -> np.ndarray:
     """``a`` as a contiguous float64 (nw,) array (a scalar or a length-1 array is broadcast)."""
     a = np.ascontiguousarray(a, dtype=np.float64)
     if a.shape != (nw,):
-        a = np.ascontiguousarray(np.broadcast_to(a, (nw,)))
+        a = np.array(np.broadcast_to(a, (nw,)))      # a copy: a broadcast view is read-only
     return a
 
 
@@ -738,36 +528,78 @@ def _mod(x, m):
 
 @_jit.njit
 def _phase_step(phi, psi, v_x, omega, h, r, N, M):
-    """One wheel of ``ElastoplasticLaw._phases``: (φ', ψ' [slots], Δθ [rad])."""
+    """Lattice phases of one wheel after moving by h·v: soil back by v_x h, rim back by ω h
+    (ring buffers): (φ', ψ' [slots], Δθ [rad]).  The motion per step is capped below half a
+    window (the seam test needs it; ≫ any rover speed)."""
     dx = min(max(v_x * h / r, -0.45), 0.45)
     dth = min(max(omega * h, -0.45 * math.pi), 0.45 * math.pi)
     return _mod(phi - dx * (0.5 * N), N), _mod(psi - dth * (M / math.pi), M), dth
 
 
 @_jit.njit
+def _flow_ratio(c1, c2, slip):
+    """θ_m/θ_f = c1 + c2 s (s clipped to [−1, 1]), kept inside the arc."""
+    s = min(max(slip, -1.0), 1.0)
+    return min(max(c1 + c2 * s, _RATIO_MIN), _RATIO_MAX)
+
+
+@_jit.njit
+def _zone(z, r, ratio, rear_ratio, peak_smoothing):
+    """Constants of the flow field of one wheel at sinkage z: (cos θ_f, θ_f, θ_r, θ_m, A, ε),
+    A = (θ_f − θ_m)/(θ_m − θ_r) the slope of the rear-zone map, ε the smoothing of smin."""
+    zc = min(max(z, 0.0), _Z_MAX * r)
+    cos_f = 1.0 - zc / r
+    th_f = math.acos(cos_f)
+    th_r = -rear_ratio * th_f
+    th_m = ratio * th_f
+    A = (th_f - th_m) / max(th_m - th_r, 1e-12)
+    # + 1e-12: ε = 0 (a sharp peak, or no sinkage) would make smin a bare min (sqrt(0) at a tie)
+    eps = peak_smoothing * r * max(math.cos(th_m) - cos_f, 0.0) + 1e-12
+    return cos_f, th_f, th_r, th_m, A, eps
+
+
+@_jit.njit
 def _field_at(th, cos_t, d, r, cos_f, th_f, th_r, A, eps):
-    """One point of :func:`_field`: (δ_WR, δ_rim) [m] at θ (cos θ given) for the zone constants."""
+    """(δ_WR, δ_rim) [m] at θ (cos θ given) for the zone constants of :func:`_zone`."""
     delta_rim = r * (cos_t - cos_f)
     Theta = min(max(th_f - (d * th - th_r) * A, 0.0), math.pi)
     # beyond the mapped rear zone Θ is clipped to 0, and cos 0 = 1 exactly: spare the call
     delta_rear = r * ((math.cos(Theta) if Theta > 0.0 else 1.0) - cos_f)
     diff = delta_rim - delta_rear
+    # smooth minimum (≤ min(δ_rim, δ_rear)): the flow turns round over ε, no kink at θ_m
     return 0.5 * (delta_rim + delta_rear - math.sqrt(diff * diff + eps * eps)), delta_rim
+
+
+@_jit.njit
+def _flow_field_kernel(theta, z, slip, r, d, c1, c2, rear_ratio, peak_smoothing):
+    """:func:`flow_field` for θ (nw, k) and per-wheel z, slip, r, d (nw,)."""
+    nw, k = theta.shape
+    f = np.empty((nw, k))
+    rim = np.empty((nw, k))
+    for i in range(nw):
+        cos_f, th_f, th_r, th_m, A, eps = _zone(z[i], r[i], _flow_ratio(c1, c2, slip[i]),
+                                                rear_ratio, peak_smoothing)
+        for j in range(k):
+            f[i, j], rim[i, j] = _field_at(theta[i, j], math.cos(theta[i, j]), d[i], r[i], cos_f,
+                                           th_f, th_r, A, eps)
+    return f, rim
 
 
 @_jit.njit
 def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delta0, zeta0, psi,
                     tau0, kappa0):
-    """Mirrors ``ElastoplasticLaw._predict`` followed by ``evaluate_numpy`` (module docstring).
+    """The state at the end of the step moved with the problem's velocities u_c, its wrench and
+    G (module docstring).
 
     Inputs: constants ``C``; step h [s], gravity g [m/s²]; per wheel r, b, z [m], slip [-],
     contact (bool), u_c (nw, 6); the state's arrays.  Returns the predicted end-of-step state
-    (δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M)), lam_w (nw, 6), G (nw, 6, 6) and the extras
-    (7, nw): θ_f, θ_m, σ_max, c_z, k_z, z⁺, max ζ⁺.
+    (δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M)), lam_w (nw, 6), G (nw, 6, 6), the extras
+    (7, nw): θ_f, θ_m, σ_max, c_z, k_z, z⁺, max ζ⁺, and the rim samples (nw, M, 2): θ and the
+    σ interpolated to the rim point (0 off the soil), in lattice order.
     """
     nw, N = delta0.shape
     M = kappa0.shape[1]
-    # the loops read without bounds checks: refuse inconsistent shapes once (NumPy would raise)
+    # the loops read without bounds checks: refuse inconsistent shapes once (not a wild read)
     if (r.shape[0] != nw or b.shape[0] != nw or z.shape[0] != nw or slip.shape[0] != nw
             or contact.shape[0] != nw or u_c.shape[0] != nw or u_c.shape[1] != 6
             or phi.shape[0] != nw or z_st.shape[0] != nw or psi.shape[0] != nw
@@ -775,6 +607,7 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
             or zeta0.shape[1] != N or tau0.shape[0] != nw or tau0.shape[1] != M
             or tau0.shape[2] != 2 or kappa0.shape[0] != nw or C.shape[0] != _C_SIZE):
         raise ValueError("elastoplastic kernel: problem and state shapes disagree")
+    # δ, ζ, σ, τ, κ become the next state (``advance``): fresh arrays, never the inputs
     delta = np.empty((nw, N))
     zeta = np.empty((nw, N))
     sigma = np.empty((nw, N))
@@ -783,37 +616,31 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
     lam = np.zeros((nw, 6))
     G = np.zeros((nw, 6, 6))
     ext = np.empty((7, nw))
+    rim = np.empty((nw, M, 2))
     for i in range(nw):
         _predict_wheel(C, h, g, i, r[i], b[i], z[i], slip[i], contact[i], u_c, phi[i], z_st[i],
                        psi[i], fresh, delta0, zeta0, tau0, kappa0,
-                       delta, zeta, sigma, tau, kappa, lam, G, ext)
-    return delta, zeta, sigma, tau, kappa, lam, G, ext
+                       delta, zeta, sigma, tau, kappa, lam, G, ext, rim)
+    return delta, zeta, sigma, tau, kappa, lam, G, ext, rim
 
 
 @_jit.njit
 def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fresh, delta0,
-                   zeta0, tau0, kappa0, delta, zeta, sigma, tau, kappa, lam, G, ext):
+                   zeta0, tau0, kappa0, delta, zeta, sigma, tau, kappa, lam, G, ext, rim):
     """Wheel ``i`` of :func:`_predict_kernel` (writes row i of every output)."""
     N = delta0.shape[1]
     M = kappa0.shape[1]
     n = C[_C_N]
     k_s, K = C[_C_KS], C[_C_K]
     omega = u_c[i, 4]
-    v_x = u_c[i, 0] + r * omega                                  # _centre_velocity
+    # wheel-centre velocity v_centre = v_C + ω × (r n): ω_l l × r n = r ω_l t (DESIGN §3)
+    v_x = u_c[i, 0] + r * omega
     rw = r * omega
     d = 1.0 if (rw if abs(rw) >= abs(v_x) else v_x) >= 0.0 else -1.0
     z_new = max(z - h * u_c[i, 2], 0.0)
-    s = min(max(slip, -1.0), 1.0)
-    ratio = min(max(C[_C_C1] + C[_C_C2] * s, _RATIO_MIN), _RATIO_MAX)
     phi_new, psi_new, dth = _phase_step(phi, psi, v_x, omega, h, r, N, M)
-    # _Zone at the new sinkage
-    zc = min(max(z_new, 0.0), _Z_MAX * r)
-    cos_f = 1.0 - zc / r
-    th_f = math.acos(cos_f)
-    th_r = -C[_C_REAR] * th_f
-    th_m = ratio * th_f
-    A = (th_f - th_m) / max(th_m - th_r, 1e-12)
-    eps = C[_C_PEAK] * r * max(math.cos(th_m) - cos_f, 0.0) + 1e-12
+    cos_f, th_f, th_r, th_m, A, eps = _zone(z_new, r, _flow_ratio(C[_C_C1], C[_C_C2], slip),
+                                            C[_C_REAR], C[_C_PEAK])
 
     # --- soil points: flow increment, remoulding, cap return; tangent k_tan summed into k_z
     dz_step = z_new - z_st
@@ -864,6 +691,7 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
     w = math.pi / M
     hc, hs = math.cos(0.5 * dth), math.sin(0.5 * dth)
     kh0 = k_s * h
+    c_q0 = 1.0 / (2.0 * K * K * k_s)                             # C / τ_f of the Newton stop
     adth = max(abs(dth), 1e-12)
     v_l = u_c[i, 1]
     tan_phi, coh = C[_C_TANPHI], C[_C_COH]
@@ -880,6 +708,8 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
     for j in range(M):
         th = -0.5 * math.pi + w * _mod(j + psi_new, M)
         th_old = -0.5 * math.pi + w * _mod(j + psi, M)
+        rim[i, j, 0] = th
+        rim[i, j, 1] = 0.0
         if abs(th) > th_f + 1e-6:       # surely cos θ < cos θ_f (the margin ≫ round-off): off the soil
             tau[i, j, 0] = 0.0
             tau[i, j, 1] = 0.0
@@ -894,8 +724,14 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
         j_hi = j_lo + 1
         if j_hi == N:
             j_hi = 0
-        s_lo = sigma[i, j_lo]
-        s_hi = s_lo if q - frac + 1.0 >= N else sigma[i, j_hi]  # never across the ring seam
+        # never across the ring seam: beyond the outermost soil point its σ holds
+        pos_lo = q - frac                                        # slot of the point below
+        if pos_lo < 0.0:                # behind the rearmost point (j_lo wrapped to the front)
+            s_lo = sigma[i, j_hi]
+            s_hi = s_lo
+        else:
+            s_lo = sigma[i, j_lo]
+            s_hi = s_lo if pos_lo + 1.0 >= N else sigma[i, j_hi]
         sr = (1.0 - frac) * s_lo + frac * s_hi
         if not (sr > 0.0 and cs > cos_f):                        # the rim above the soil: none
             tau[i, j, 0] = 0.0
@@ -916,11 +752,15 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
         yielding = tn > tau_f * (1.0 - e0)
         dk = 0.0
         e = e0
-        if yielding:                    # elastic: Δκ = 0 (the NumPy path discards its Newton)
+        if yielding:                    # elastic: Δκ = 0, no Newton
+            c_q = tau_f * c_q0
             for _ in range(_NEWTON):
                 gk = tn - k_s * dk - tau_f * (1.0 - e)
-                dk = max(dk + gk / (k_s + tau_f * e / K), 0.0)
+                step = gk / (k_s + tau_f * e / K)
+                dk = max(dk + step, 0.0)
                 e = e0 * math.exp(-dk / K)
+                if c_q * step * step <= _NEWTON_RTOL * dk:
+                    break
             dk = min(dk, tn / k_s)
         scale = 1.0 - k_s * dk / max(tn, 1e-300)
         t_t = tt * scale
@@ -928,6 +768,7 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
         tau[i, j, 0] = t_t
         tau[i, j, 1] = t_l
         kappa[i, j] = kap + dk
+        rim[i, j, 1] = sr
         if yielding:
             Hp = tau_f * e / K
             k_st = k_s * Hp / (k_s + Hp)
@@ -946,7 +787,7 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
         S_c += wkc
         S_1 += wk
 
-    # --- wrench (rim_wrench), damping, G (evaluate_numpy)
+    # --- wrench (the Wong–Reece sums), damping, G
     rb = r * b
     F_t = rb * (S_tc - S_ss)
     F_n = rb * (S_sc + S_ts)
@@ -981,7 +822,7 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
 
 @_jit.njit
 def _advance_kernel(C, h, r, z, u, phi, psi, zeta, sigma, tau, kappa):
-    """Mirrors ``advance_numpy`` after the prediction: registers the lattices and the sinkage
+    """``advance`` after the prediction: registers the lattices and the sinkage
     with the end-of-step velocities ``u`` (nw, 6) and resets the points that crossed a ring seam,
     *in place* on the predicted ζ, σ (nw, N), τ (nw, M, 2), κ (nw, M).  Returns φ, ψ, z (nw,)
     and ``fresh`` (nw, N)."""
@@ -1019,3 +860,85 @@ def _advance_kernel(C, h, r, z, u, phi, psi, zeta, sigma, tau, kappa):
                 tau[i, j, 1] = 0.0
                 kappa[i, j] = 0.0
     return phi_out, psi_out, z_out, fresh
+
+
+# ----------------------------------------------------------- LawKernel adapter (contact_laws.base)
+# The state packed in one float array, per field and wheel-major: φ, z, ψ (nw); fresh (nw, N) as
+# 0/1; δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M).  ``prm`` is the constants vector, then N and M.
+
+def _state_fields(nw: int, N: int, M: int):
+    return (("phi", (nw,)), ("z", (nw,)), ("psi", (nw,)), ("fresh", (nw, N)), ("delta", (nw, N)),
+            ("zeta", (nw, N)), ("sigma", (nw, N)), ("tau", (nw, M, 2)), ("kappa", (nw, M)))
+
+
+@_jit.njit
+def _state_views(st, nw, N, M):
+    o = 0
+    phi = st[o:o + nw]
+    o += nw
+    z = st[o:o + nw]
+    o += nw
+    psi = st[o:o + nw]
+    o += nw
+    fresh = st[o:o + nw * N].reshape(nw, N)
+    o += nw * N
+    delta = st[o:o + nw * N].reshape(nw, N)
+    o += nw * N
+    zeta = st[o:o + nw * N].reshape(nw, N)
+    o += nw * N
+    sigma = st[o:o + nw * N].reshape(nw, N)
+    o += nw * N
+    tau = st[o:o + 2 * nw * M].reshape(nw, M, 2)
+    o += 2 * nw * M
+    kappa = st[o:o + nw * M].reshape(nw, M)
+    return phi, z, psi, fresh, delta, zeta, sigma, tau, kappa
+
+
+@_jit.njit
+def elastoplastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G,
+                           mask, target, uni):
+    """``LawKernel.evaluate``: :func:`_predict_kernel` on the packed state; the predicted
+    δ, ζ, σ, τ, κ go to ``st_next`` for :func:`elastoplastic_advance`."""
+    nw = sc.shape[1]
+    N, M = int(prm[_C_SIZE]), int(prm[_C_SIZE + 1])
+    phi, z, psi, fresh_f, delta, zeta, sigma, tau, kappa = _state_views(st, nw, N, M)
+    fresh = np.empty((nw, N), dtype=np.bool_)
+    for i in range(nw):
+        for k in range(N):
+            fresh[i, k] = fresh_f[i, k] != 0.0
+    res = _predict_kernel(prm[:_C_SIZE], h, g, r, b, sc[SC_Z], sc[SC_SLIP], inc, u_c, phi, z,
+                          fresh, delta, zeta, psi, tau, kappa)
+    lam[:, :] = res[5]
+    G[:, :, :] = res[6]
+    _, _, _, _, n_delta, n_zeta, n_sigma, n_tau, n_kappa = _state_views(st_next, nw, N, M)
+    n_delta[:, :] = res[0]
+    n_zeta[:, :] = res[1]
+    n_sigma[:, :] = res[2]
+    n_tau[:, :, :] = res[3]
+    n_kappa[:, :] = res[4]
+    return 0
+
+
+@_jit.njit
+def elastoplastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next):
+    """``LawKernel.advance``: :func:`_advance_kernel` on the prediction left in ``st_next``."""
+    nw = sc.shape[1]
+    N, M = int(prm[_C_SIZE]), int(prm[_C_SIZE + 1])
+    phi, _, psi, _, _, _, _, _, _ = _state_views(st, nw, N, M)
+    n_phi, n_z, n_psi, n_fresh, _, n_zeta, n_sigma, n_tau, n_kappa = _state_views(st_next, nw, N, M)
+    phi1, psi1, z1, fresh1 = _advance_kernel(prm[:_C_SIZE], h, r, sc[SC_Z], u_next, phi, psi,
+                                             n_zeta, n_sigma, n_tau, n_kappa)
+    n_phi[:] = phi1
+    n_psi[:] = psi1
+    n_z[:] = z1
+    for i in range(nw):
+        for k in range(N):
+            n_fresh[i, k] = 1.0 if fresh1[i, k] else 0.0
+    return 0
+
+
+def _kernel_spec(law) -> LawKernel:
+    N, M = law.n_soil, law.n_rim
+    n_state = 3 + 4 * N + 3 * M      # floats per wheel
+    return LawKernel(elastoplastic_evaluate, elastoplastic_advance, MODE_EXPLICIT,
+                     np.concatenate([law._consts, [float(N), float(M)]]), np.zeros((1, 1)), n_state)

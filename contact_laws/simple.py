@@ -631,7 +631,7 @@ def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
 # wraps the kernels above, so the law's Python API and the fused step run the same code.
 
 @_jit.njit
-def ideal_rolling_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask,
+def ideal_rolling_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G, mask,
                            target, uni):
     lam_, mask_, target_, uni_ = _ideal_rolling_kernel(sc[SC_DEPTH], h, prm[0], prm[1])
     lam[:, :] = lam_
@@ -643,7 +643,7 @@ def ideal_rolling_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, la
 
 
 @_jit.njit
-def visco_elastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask,
+def visco_elastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G, mask,
                            target, uni):
     nw = sc.shape[1]
     lam_, G_, ok = _visco_elastic_kernel(sc[SC_Z], u_c, inc, st.reshape(nw, 2), h, prm[0], prm[1],
@@ -662,7 +662,7 @@ def visco_elastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, 
 
 
 @_jit.njit
-def coulomb_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask, target,
+def coulomb_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G, mask, target,
                      uni):
     nw = sc.shape[1]
     G[:, :, :] = 0.0

@@ -94,17 +94,16 @@ class SimData:
         self.M, self.nle, self.J = pd.M, pd.nle, pd.J
         self.contact = sim.contact.create_data()
         self.raw = self.contact._raw
-        self.f, self.D, self.b_J = np.zeros(nv), np.zeros(nv), np.zeros(nJ)
-        k = len(sim.sel) // max(nw, 1)
-        self.W = np.zeros((k * nw, k * nw))
-        self.u_free = np.zeros((nw, 6))
-        self.Lr = np.zeros((nv, nv)) if sim.mode == MODE_DYNAMICS else _NO_FACTOR
-        self.lam, self.G = np.zeros((nw, 6)), np.zeros((nw, 6, 6))
-        self.mask = np.zeros((nw, 6), dtype=np.bool_)
-        self.target = np.zeros((nw, 6))
-        self.uni = np.zeros((nw, 6), dtype=np.bool_)
-        self.hv, self.tau, self.mu = np.zeros(nv), np.zeros(nv), np.zeros(nJ)
-        self.mu_w, self.u_next, self.lam_out = np.zeros((nw, 6)), np.zeros((nw, 6)), np.zeros((nw, 6))
+        # the packed workspace of the fused step (rover_sim.step.work_shapes); the fields are views
+        fields = S.work_shapes(nw, nv, nJ, sim.n_W, sim.n_Lr)
+        self.wf = np.zeros(sum(int(np.prod(shape)) for _, shape in fields))
+        o = 0
+        for name, shape in fields:
+            n = int(np.prod(shape))
+            setattr(self, name, self.wf[o:o + n].reshape(shape))
+            o += n
+        self.wb = np.zeros(12 * nw, dtype=np.bool_)
+        self.mask, self.uni = self.wb[:6 * nw].reshape(nw, 6), self.wb[6 * nw:].reshape(nw, 6)
         self.q, self.v = m.neutral(), np.zeros(nv)
         self.q_prev, self.v_prev = self.q.copy(), self.v.copy()
         self.t = self.t_prev = self.t0 = 0.0
@@ -163,7 +162,14 @@ class Simulator:
             self.mode = MODE_DYNAMICS if law.needs_dynamics else -1
             rows = None
         self.sel = wrench_rows(self.nw, rows) if self.mode == MODE_DYNAMICS else np.zeros(0, np.int64)
+        self.n_W = len(self.sel)
+        self.n_Lr = model.nv if self.mode == MODE_DYNAMICS else 0
         self._G0 = np.zeros((self.nw, 6, 6))
+        if self._fused is not None:
+            self._ci, self._cf = S.pack_constants(
+                self.actuation.ops, self.actuation.vals, self._sup, self._jt, self.sel, self._A_J,
+                self._r, self._b, self.h, self.gravity, self.baumgarte, self.contact.plane,
+                self.nw, model.nv, self.n_W, self.n_Lr)
 
     # ------------------------------------------------------------------------------ data
     def create_data(self) -> SimData:
@@ -173,12 +179,13 @@ class Simulator:
         """The law's initial state, as the step carries it (packed for a law with a kernel)."""
         st = self.law.initial_state(self.nw)
         if self._fused is not None:
-            return self.law.pack_state(st, self.nw)
+            packed = self.law.pack_state(st, self.nw)
+            return st if packed is None else packed   # None: not ready (generic step first)
         return st
 
     def law_state(self, state: Any) -> Any:
         """The law's own view of a state the step carries (:meth:`initial_state`)."""
-        if self._fused is not None:
+        if self._fused is not None and isinstance(state, np.ndarray):
             return self.law.unpack_state(state, self.nw)
         return state
 
@@ -208,17 +215,13 @@ class Simulator:
         cmd_val, cmd_rate = self.actuation.values(t, h)
         n_w, H_w = (_NO_N, _NO_H) if self.contact.plane else self.contact.surface_under(q)
         q_next, v_next = data.q_prev, data.v_prev          # the buffers of two steps ago
-        if self._fused is not None:
+        if self._fused is not None and isinstance(data.state, np.ndarray):
             kern = self.kernel
             st_next = np.empty_like(data.state)
             status, vmax, power, err = self._fused(
-                self.sel, q, v, t, data.M, data.nle, data.J, cmd_val, cmd_rate, h, self.gravity,
-                self.baumgarte, self._ti, self._tf, n_w, H_w, self.contact.plane,
-                self.actuation.ops, self.actuation.vals, self._A_J, self._sup, self._jt,
-                self._r, self._b, kern.prm, kern.tab, data.state, st_next, data.raw, data.f,
-                data.D, data.b_J, data.W, data.u_free, data.Lr, data.lam, data.G, data.mask,
-                data.target, data.uni, q_next, v_next, data.hv, data.tau, data.mu, data.mu_w,
-                data.u_next, data.lam_out)
+                q, v, data.M, data.nle, data.J, cmd_val, cmd_rate, self._ti, self._tf, n_w, H_w,
+                self._ci, self._cf, kern.prm, kern.tab, data.state, st_next, data.raw, data.wf,
+                data.wb, q_next, v_next)
             if status == 3:          # the law's own solve was singular (status 2 + 1)
                 status = 1
             elif status >= 2:
@@ -254,7 +257,8 @@ class Simulator:
         cd = data.contact
         dyn = _Dynamics(self, data, v) if self.mode == MODE_DYNAMICS else None
         problem = self.problem(cd, t, dyn)
-        out: LawOutput = self.law.evaluate(problem, data.state)
+        state = self.law_state(data.state)
+        out: LawOutput = self.law.evaluate(problem, state)
         use_G = out.G is not None
         G = np.ascontiguousarray(out.G, dtype=float) if use_G else self._G0
         lam = np.ascontiguousarray(out.lam_w, dtype=float)
@@ -274,7 +278,10 @@ class Simulator:
         if status == 0 and self._jt is None:
             q_next[:] = pin.integrate(self.model.pin_model, q, data.hv)
         data.lam[:] = lam
-        st_next = self.law.advance(problem, data.state, data.u_next, data.lam_out) if status == 0 else None
+        st_next = self.law.advance(problem, state, data.u_next, data.lam_out) if status == 0 else None
+        if st_next is not None and self._fused is not None:   # ready now: the fused step next
+            packed = self.law.pack_state(st_next, self.nw)
+            st_next = st_next if packed is None else packed
         return status, vmax, power, err, st_next
 
     def problem(self, cs: ContactState, t: float, dyn=None) -> ContactProblem:

@@ -25,10 +25,9 @@ Status codes: 0 ok, 1 singular M̃ or Schur complement (the caller raises ``LinA
 from __future__ import annotations
 
 import math
-import warnings
+import types
 
 import numpy as np
-from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from contact_laws._jit import njit
 from contact_laws.numerics import KKT_EPS_REL, KKT_EPS_FLOOR
@@ -533,15 +532,100 @@ def solve_update(rows, M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J
     return status, vmax, power
 
 
+# The fused step's constants and workspace travel packed (every array argument of a compiled
+# call costs ≈ 0.13 µs of unboxing: 49 of them were 6–9 µs a step, more than the contact kernel):
+# ``ci`` int64 = header (CI_*), then ops (n_ops, 7), sup (nw, 1 + nv), jt (n_jt, 3), sel;
+# ``cf`` float64 = (h, g, α, plane), then vals (n_ops, 4), A_J (nJ, nv), r (nw), b (nw);
+# ``wf`` float64 = the WORK fields below in order; ``wb`` bool = mask, uni (nw, 6 each).
+CI_NOPS, CI_NJ, CI_NJT, CI_NW_SIDE, CI_NLR, CI_NSEL, CI_NW, CI_NV, CI_HEAD = range(9)
+CF_HEAD = 4
+
+
+def work_shapes(nw, nv, nJ, n_W, n_Lr):
+    """The fields of the packed workspace ``wf``, in order, with their shapes."""
+    return (("f", (nv,)), ("D", (nv,)), ("b_J", (nJ,)), ("W", (n_W, n_W)), ("u_free", (nw, 6)),
+            ("Lr", (n_Lr, n_Lr)), ("lam", (nw, 6)), ("G", (nw, 6, 6)), ("target", (nw, 6)),
+            ("hv", (nv,)), ("tau", (nv,)), ("mu", (nJ,)), ("mu_w", (nw, 6)),
+            ("u_next", (nw, 6)), ("lam_out", (nw, 6)))
+
+
+def pack_constants(ops, vals, sup, jt, sel, A_J, r, b, h, g, alpha, plane, nw, nv, n_W, n_Lr):
+    head = np.array([ops.shape[0], A_J.shape[0], jt.shape[0], n_W, n_Lr, sel.shape[0], nw, nv],
+                    dtype=np.int64)
+    ci = np.concatenate([head, ops.ravel(), sup.ravel(), jt.ravel(), sel]).astype(np.int64)
+    cf = np.concatenate([[h, g, alpha, float(plane)], vals.ravel(), A_J.ravel(), r, b])
+    return ci, cf
+
+
 @njit
-def _fused(law_eval, law_advance, mode, use_G, sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g,
-           alpha, ti, tf, n_w, H_w, plane, ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw,
-           f, D, b_J, W, u_free, Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu,
-           mu_w, u_next, lam_out):
+def _take(a, o, n):
+    return a[o:o + n], o + n
+
+
+@njit
+def _unpack(ci, cf, wf, wb):
+    """The views of the packed constants and workspace (layout above :func:`work_shapes`)."""
+    n_ops, nJ, n_jt, n_W, n_Lr, nsel, nw, nv = (ci[CI_NOPS], ci[CI_NJ], ci[CI_NJT], ci[CI_NW_SIDE],
+                                                ci[CI_NLR], ci[CI_NSEL], ci[CI_NW], ci[CI_NV])
+    o = CI_HEAD
+    x, o = _take(ci, o, 7 * n_ops)
+    ops = x.reshape(n_ops, 7)
+    x, o = _take(ci, o, nw * (1 + nv))
+    sup = x.reshape(nw, 1 + nv)
+    x, o = _take(ci, o, 3 * n_jt)
+    jt = x.reshape(n_jt, 3)
+    sel, o = _take(ci, o, nsel)
+    h, g, alpha, plane = cf[0], cf[1], cf[2], cf[3] != 0.0
+    o = CF_HEAD
+    x, o = _take(cf, o, 4 * n_ops)
+    vals = x.reshape(n_ops, 4)
+    x, o = _take(cf, o, nJ * nv)
+    A_J = x.reshape(nJ, nv)
+    r, o = _take(cf, o, nw)
+    b, o = _take(cf, o, nw)
+    f, o = _take(wf, 0, nv)
+    D, o = _take(wf, o, nv)
+    b_J, o = _take(wf, o, nJ)
+    x, o = _take(wf, o, n_W * n_W)
+    W = x.reshape(n_W, n_W)
+    x, o = _take(wf, o, 6 * nw)
+    u_free = x.reshape(nw, 6)
+    x, o = _take(wf, o, n_Lr * n_Lr)
+    Lr = x.reshape(n_Lr, n_Lr)
+    x, o = _take(wf, o, 6 * nw)
+    lam = x.reshape(nw, 6)
+    x, o = _take(wf, o, 36 * nw)
+    G = x.reshape(nw, 6, 6)
+    x, o = _take(wf, o, 6 * nw)
+    target = x.reshape(nw, 6)
+    hv, o = _take(wf, o, nv)
+    tau, o = _take(wf, o, nv)
+    mu, o = _take(wf, o, nJ)
+    x, o = _take(wf, o, 6 * nw)
+    mu_w = x.reshape(nw, 6)
+    x, o = _take(wf, o, 6 * nw)
+    u_next = x.reshape(nw, 6)
+    x, o = _take(wf, o, 6 * nw)
+    lam_out = x.reshape(nw, 6)
+    mask = wb[:6 * nw].reshape(nw, 6)
+    uni = wb[6 * nw:12 * nw].reshape(nw, 6)
+    return (sel, h, g, alpha, plane, ops, vals, A_J, sup, jt, r, b, f, D, b_J, W, u_free, Lr, lam,
+            G, mask, target, uni, hv, tau, mu, mu_w, u_next, lam_out)
+
+
+def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, tab, st, st_next,
+           raw, wf, wb, q_next, v_next):
     """One whole step of a built-in law: :func:`contact_actuate`, the Delassus operator if the
     law asks for it (:func:`dyn_build`), the law's kernel, :func:`solve_update`, the law's state
     update.  Returns ``(status, max |v_{k+1}|, τ·v_{k+1}, q-check residual)``; status 0 ok,
-    1 singular, 2 + the law's own nonzero status."""
+    1 singular, 2 + the law's own nonzero status.
+
+    A template, not a kernel: :func:`_specialise` makes one copy per law whose globals
+    ``LAW_EVALUATE``, ``LAW_ADVANCE``, ``PRE``, ``SOLVE`` and ``USE_G`` are that law's, and compiles
+    it.  Direct calls to global kernels are what Numba links and caches (a kernel passed as an
+    argument is a first-class function: called through a pointer, and the cache cannot keep it)."""
+    (sel, h, g, alpha, plane, ops, vals, A_J, sup, jt, r, b, f, D, b_J, W, u_free, Lr, lam, G, mask,
+     target, uni, hv, tau, mu, mu_w, u_next, lam_out) = _unpack(ci, cf, wf, wb)
     err = contact_actuate(q, v, J, cmd_val, cmd_rate, h, alpha, ti, tf, n_w, H_w, plane, ops,
                           vals, raw, f, D, b_J)
     nw, nv = ti[0, 1], J.shape[1]
@@ -550,84 +634,76 @@ def _fused(law_eval, law_advance, mode, use_G, sel, q, v, t, M, nle, J, cmd_val,
     A_w = out[:o_u].reshape(6 * nw, nv)
     u_c = out[o_u:o_R].reshape(nw, 6)
     sc = out[o_S:].reshape(8, nw)
-    if mode == MODE_DYNAMICS:
-        if not dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
-            return 1, 0.0, 0.0, err
-    s = law_eval(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, lam, G, mask, target, uni)
+    if not PRE(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
+        return 1, 0.0, 0.0, err
+    s = LAW_EVALUATE(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G, mask, target,
+                 uni)
     if s != 0:
         return 2 + s, 0.0, 0.0, err
-    status, vmax, power = solve_update(mode == MODE_ROWS, M, nle, f, D, h, A_w, u_c, lam, G,
-                                       use_G, sup, A_J, b_J, v, Lr, mask, target, uni, jt, q,
-                                       v_next, hv, mu, mu_w, u_next, lam_out, tau, q_next)
+    status, vmax, power = SOLVE(M, nle, f, D, h, A_w, u_c, lam, G, USE_G, sup, A_J, b_J, v, Lr,
+                                mask, target, uni, v_next, hv, mu, mu_w, u_next, lam_out, tau)
     if status != 0:
         return status, vmax, power, err
-    law_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_out, st, st_next)
+    integrate_q(q, hv, jt, q_next)
+    LAW_ADVANCE(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_out, st, st_next)
     return 0, vmax, power, err
 
 
+# What a mode puts around the law (so that a law's step compiles only the solves it uses):
+# ``pre`` builds the Delassus operator (MODE_DYNAMICS) or nothing; ``solve`` is the plain KKT
+# solve or the one with the law's constraint rows (MODE_ROWS).
+@njit
+def _no_dynamics(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
+    return True
+
+
+@njit
+def _solve_plain(M, nle, f, D, h, A_w, u_c, lam, G, use_G, sup, A_J, b_J, v, Lr, mask, target,
+                 uni, v_next, hv, mu, mu_w, u_next, lam_out, tau):
+    return kkt_plain(M, nle, f, D, h, A_w, u_c, lam, G, use_G, sup, A_J, b_J, v, Lr, v_next, hv,
+                     mu, u_next, lam_out, tau)
+
+
+@njit
+def _solve_rows(M, nle, f, D, h, A_w, u_c, lam, G, use_G, sup, A_J, b_J, v, Lr, mask, target,
+                uni, v_next, hv, mu, mu_w, u_next, lam_out, tau):
+    return kkt_rows(M, nle, f, D, h, A_w, u_c, lam, G, use_G, sup, A_J, b_J, v, mask, target, uni,
+                    v_next, hv, mu, mu_w, u_next, lam_out, tau)
+
+
 # ------------------------------------------------------------------- one fused step per law
-# A built-in law's step: :func:`_fused` specialised on its kernels, as a top-level function so
-# that Numba caches it (a kernel passed in from Python would be a dispatcher argument: no cache,
-# and ~14 µs of dispatch).  A law with a kernel and no entry here runs the generic path.
+# A built-in law's step: :func:`_fused` specialised on its kernels (:func:`_specialise`).  A law
+# with a kernel and no entry in FUSED runs the generic path.
 from contact_laws import base as _base  # noqa: E402
 from contact_laws import bekker as _bekker  # noqa: E402
+from contact_laws import elastoplastic as _elastoplastic  # noqa: E402
 from contact_laws import simple as _simple  # noqa: E402
 
-# the law's kernels reach _fused as function arguments, resolved at compile time (Numba calls
-# this "first-class functions", experimental, and says so on every first compile)
-warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning,
-                        message="First-class function type")
 
 
-# one wrapper per law: its evaluate, advance, mode and whether its G is used; Numba specialises
-# _fused on each (the argument list is the same for all)
+def _specialise(name: str, evaluate, advance, pre, solve, use_G: bool):
+    """:func:`_fused` for one law, compiled (and cached under its own name)."""
+    g = dict(globals(), LAW_EVALUATE=evaluate, LAW_ADVANCE=advance, PRE=pre, SOLVE=solve,
+             USE_G=use_G)
+    fn = types.FunctionType(_fused.__code__, g, name)
+    fn.__qualname__, fn.__module__, fn.__doc__ = name, __name__, _fused.__doc__
+    return njit(fn)
 
 
-@njit
-def step_bekker(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane,
-                ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free, Lr,
-                lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out):
-    return _fused(_bekker.bekker_evaluate, _base.no_state_advance, MODE_EXPLICIT, True, sel, q,
-                  v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane, ops,
-                  vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free, Lr,
-                  lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out)
-
-
-@njit
-def step_visco_elastic(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w,
-                       plane, ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J,
-                       W, u_free, Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu,
-                       mu_w, u_next, lam_out):
-    return _fused(_simple.visco_elastic_evaluate, _simple.visco_elastic_advance, MODE_EXPLICIT,
-                  True, sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w,
-                  plane, ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W,
-                  u_free, Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w,
-                  u_next, lam_out)
-
-
-@njit
-def step_coulomb(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane,
-                 ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free,
-                 Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out):
-    return _fused(_simple.coulomb_evaluate, _simple.coulomb_advance, MODE_DYNAMICS, False, sel, q,
-                  v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane, ops,
-                  vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free, Lr,
-                  lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next, lam_out)
-
-
-@njit
-def step_ideal_rolling(sel, q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w,
-                       plane, ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J,
-                       W, u_free, Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu,
-                       mu_w, u_next, lam_out):
-    return _fused(_simple.ideal_rolling_evaluate, _base.no_state_advance, MODE_ROWS, False, sel,
-                  q, v, t, M, nle, J, cmd_val, cmd_rate, h, g, alpha, ti, tf, n_w, H_w, plane,
-                  ops, vals, A_J, sup, jt, r, b, prm, tab, st, st_next, raw, f, D, b_J, W, u_free,
-                  Lr, lam, G, mask, target, uni, q_next, v_next, hv, tau, mu, mu_w, u_next,
-                  lam_out)
-
+step_bekker = _specialise("step_bekker", _bekker.bekker_evaluate, _base.no_state_advance,
+                          _no_dynamics, _solve_plain, True)
+step_elastoplastic = _specialise("step_elastoplastic", _elastoplastic.elastoplastic_evaluate,
+                                 _elastoplastic.elastoplastic_advance, _no_dynamics, _solve_plain,
+                                 True)
+step_visco_elastic = _specialise("step_visco_elastic", _simple.visco_elastic_evaluate,
+                                 _simple.visco_elastic_advance, _no_dynamics, _solve_plain, True)
+step_coulomb = _specialise("step_coulomb", _simple.coulomb_evaluate, _simple.coulomb_advance,
+                           dyn_build, _solve_plain, False)
+step_ideal_rolling = _specialise("step_ideal_rolling", _simple.ideal_rolling_evaluate,
+                                 _base.no_state_advance, _no_dynamics, _solve_rows, False)
 
 FUSED = {_bekker.bekker_evaluate: step_bekker,
+         _elastoplastic.elastoplastic_evaluate: step_elastoplastic,
          _simple.visco_elastic_evaluate: step_visco_elastic,
          _simple.coulomb_evaluate: step_coulomb,
          _simple.ideal_rolling_evaluate: step_ideal_rolling}
