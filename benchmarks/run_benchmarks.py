@@ -15,13 +15,12 @@ compare runs made at similar load.
    ``simulate()``, wall clock; and the thread CPU time, less sensitive to other processes),
    real-time factor RTF = h / (wall time per step), peak memory of the run (tracemalloc: the
    Python/NumPy allocations of one ``simulate()`` of N steps, trace included), and the split
-   between dynamics (Pinocchio, ``RoverData.compute``), contact geometry
-   (``WheelContact.compute``), law (``evaluate`` + ``advance``; a Delassus build the law asks for
-   counts as solve) and solve (the KKT solve, actuation, integration and bookkeeping: the rest),
-   from the integrator's optional timing hook (``Simulator.timing``; it adds a few µs of clock
-   reads, so its total is a little above the untimed figure).
+   between Pinocchio's three passes (``Simulator.dynamics_passes``) and the rest of the step
+   (``Simulator.kernel_step``: for a built-in law one fused compiled call), timed around those
+   two calls (clock reads between them: the sum is a little above the untimed step; the trace
+   recording is the difference).
 2. The single-wheel steady-state solve (``bekker.steady_state``) against the plain scipy ``quad``
-   + ``brentq`` implementation of the same equations (``bekker.steady_state_reference``), 10 slips,
+   + ``brentq`` implementation of the same equations (``tests/oracles/bekker_reference.py``), 10 slips,
    side by side: times, ratio, largest relative difference.
 3. A 10-slip test-bed sweep through the CLI, ``rover-sim sweep ... --jobs 2``, wall time.
 4. MuJoCo stepping the same rocker–bogie URDF at the same step size and gravity (free base,
@@ -142,8 +141,7 @@ def print_step_table(rows: list[dict], n_steps: int, repeats: int) -> None:
           f"median of {repeats} repeats)")
     print(machine_block())
     hdr = (f"   {'rover':22s} {'law':14s} {'h [ms]':>6s} {'µs/step':>8s} {'min':>7s} {'CPU µs':>7s} "
-           f"{'RTF':>6s} {'peak MB':>7s} | {'dynamics':>10s} {'contact':>10s} {'law':>10s} {'solve':>10s}"
-           f" {'load':>5s}")
+           f"{'RTF':>6s} {'peak MB':>7s} | " + " ".join(f"{p:>10s}" for p in PHASES) + f" {'load':>5s}")
     print(hdr)
     for r in rows:
         sp = r["split"]
@@ -153,8 +151,9 @@ def print_step_table(rows: list[dict], n_steps: int, repeats: int) -> None:
               f"{r['cpu_us']:7.1f} {r['rtf']:6.2f} {r['peak_MB']:7.2f} | {cells} {r['load']:5.2f}")
     print("   RTF: simulated seconds per wall second (> 1 is faster than real time); 'min' is the "
           "fastest repeat; CPU µs: thread CPU time.\n"
-          "   split: µs/step and share from the integrator's timing hook (Simulator.timing), median "
-          "of the repeats; 'load': 1-min load average after the row.")
+          "   split: µs/step and share of Pinocchio's passes ('dynamics') and the rest of the step ('step': "
+          "the fused kernel), timed around the two calls, median of the repeats; 'load': 1-min load "
+          "average after the row.")
     print("   targets (issue 14): rocker_bogie bekker RTF ≥ 40, elastoplastic ≥ 15; every rover × law RTF ≥ 10")
 
 

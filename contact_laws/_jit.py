@@ -33,13 +33,17 @@ if os.environ.get("ROVER_SIM_JIT", "1").strip().lower() in ("0", "false", "no", 
 ENABLED: bool = _numba is not None
 
 
-def njit(fn=None, *, reduce: bool = False):
+def njit(fn=None, *, reduce: bool = False, inline: bool = False):
     """Compile ``fn`` with the options above, or return it unchanged without Numba.
 
-    With ``ROVER_SIM_JIT=0`` the function is returned as it is (interpreted).  ``reduce=True``: see the module docstring (inner products only)."""
+    With ``ROVER_SIM_JIT=0`` the function is returned as it is (interpreted).  ``reduce=True``:
+    see the module docstring (inner products only).  ``inline=True``: a small helper is inlined
+    into its callers at Numba's IR level instead of being compiled as a function of its own
+    (each compiled function costs ~0.5 s of Numba's pipeline on a first run)."""
     if fn is None:
-        return lambda f: njit(f, reduce=reduce)
+        return lambda f: njit(f, reduce=reduce, inline=inline)
     if _numba is None:
         return fn
     fastmath = {"reassoc", "contract"} if reduce else False
-    return _numba.njit(cache=True, error_model="numpy", fastmath=fastmath)(fn)
+    return _numba.njit(cache=True, error_model="numpy", fastmath=fastmath,
+                       inline="always" if inline else "never")(fn)

@@ -38,14 +38,14 @@ def chol(A):
     return True
 
 
-@njit
+@njit(inline=True)
 def _axpy_row(B, i, k, a):
     """B[i, :] −= a B[k, :]."""
     for c in range(B.shape[1]):
         B[i, c] -= a * B[k, c]
 
 
-@njit
+@njit(inline=True)
 def _scale_row(B, i, d):
     for c in range(B.shape[1]):
         B[i, c] /= d

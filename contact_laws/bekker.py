@@ -105,6 +105,7 @@ from .base import (MODE_EXPLICIT, SC_OMEGA, SC_SLIP, SC_VX, SC_Z, LawKernel, no_
 from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_int, check_range,
                    param, register)
 from .kinematics import SLIP_EPS
+from .numerics import FD_ABS, FD_REL
 from .soil import Soil, require_soil
 
 __all__ = ["wong_reece", "stress_distribution", "rim_wrench", "steady_state",
@@ -233,7 +234,7 @@ _EXTRAS = ("theta_f", "theta_m", "standstill_factor", "damping_coefficient", "si
 _TH, _CT, _ST, _X, _XN, _XJ, _EJ, _XY, _EY = range(9)
 
 
-@_jit.njit
+@_jit.njit(inline=True)
 def _pow_scalar(x, n):
     """x ** n as NumPy computes ``array ** python_float`` (sqrt, square and identity fast paths)."""
     if n == 1.0:
@@ -245,7 +246,7 @@ def _pow_scalar(x, n):
     return x ** n
 
 
-@_jit.njit
+@_jit.njit(inline=True)
 def _cos_sin_near(th, th0, c0, s0):
     """(cos th, sin th) from c0 = cos th0, s0 = sin th0 (addition theorem, δ = th − th0 small)."""
     d = th - th0
@@ -257,7 +258,7 @@ def _cos_sin_near(th, th0, c0, s0):
     return c0 + (c0 * cm1 - s0 * sd), s0 + (s0 * cm1 + c0 * sd)
 
 
-@_jit.njit
+@_jit.njit(inline=True)
 def _expm1_near(x, x0, e0):
     """expm1(x) from e0 = expm1(x0): e0 + (1 + e0) expm1(x − x0)."""
     d = x - x0
@@ -266,7 +267,7 @@ def _expm1_near(x, x0, e0):
     return e0 + (1.0 + e0) * (d * (1.0 + d * (0.5 + d * (1.0 / 6.0 + d * (1.0 / 24.0)))))
 
 
-@_jit.njit
+@_jit.njit(inline=True)
 def _pow_near(X, X0, p0, n):
     """``_pow_scalar(X, n)`` from p0 = X0 ** n: p0 (1 + ε)^n, ε = (X − X0)/X0."""
     if n == 1.0 or n == 0.5 or n == 2.0 or X0 <= 0.0 or abs(X - X0) > _NEAR * X0:
@@ -569,7 +570,7 @@ def bekker_compaction_resistance(z, b, soil: Soil):
 
 
 # ------------------------------------------------------------------- standstill, slip derivatives
-@_jit.njit
+@_jit.njit(inline=True)
 def _standstill_scalar(speed, v0):
     """C² smootherstep of x = |speed|/v0: 0 at rest, exactly 1 for |speed| ≥ v0; and its slope.
 
@@ -615,7 +616,7 @@ def _slip_derivatives(v, V):
     return s_v, q, math.copysign(1.0, D)
 
 
-@_jit.njit
+@_jit.njit(inline=True)
 def _law_rows(Kd, a_tau, a_c, r, O):
     """F_t = a_tau F_tau + a_c F_c, F_l, F_n, M_l = r F_t − a_tau T for the value, ∂/∂z and ∂/∂s
     rows of Kd (3, 5) into O (3, 4)."""
@@ -679,8 +680,8 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
                 a = min(max(a, _RATIO_MIN), _RATIO_MAX)
             ext[0, i], ext[1, i] = theta_f, a * theta_f
             continue
-        dz = z_p * 1e-6 + 1e-12
-        ds = math.copysign(1e-6, -s)                     # step into [−1, 1]
+        dz = z_p * FD_REL + FD_ABS
+        ds = math.copysign(FD_REL, -s)                   # step into [−1, 1]
         theta_f, a, n = _wong_reece_row(z_p, s, ri, bi, tb, tab, prm, lateral, bulldozing,
                                         clip_ratio, gravity, K[0], sig_f, C, False, math.nan)
         _wong_reece_row(z_p + dz, s, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,

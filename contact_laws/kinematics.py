@@ -23,7 +23,7 @@ from ._jit import njit
 from .numerics import SLIP_EPS  # m/s, speed below which the slip ratio is blended to 0
 
 
-@njit
+@njit(inline=True)
 def slip_ratio_1(v, r_omega, eps):
     """The slip ratio of one wheel (the one implementation: the contact kernel calls it)."""
     D = r_omega if abs(r_omega) >= abs(v) else v
@@ -35,7 +35,7 @@ def slip_ratio_1(v, r_omega, eps):
     return s  # NaN stays NaN
 
 
-@njit
+@njit(inline=True)
 def slip_angle_1(v_t, v_l, eps):
     """The slip angle of one wheel, rad."""
     return math.atan2(v_l, math.sqrt(v_t * v_t + eps * eps))

@@ -45,6 +45,14 @@ NUMERICS: tuple[Constant, ...] = (
              "∂/∂s (absolute in s); ~sqrt of the quadrature's smoothness, G to ~1e-5"),
     Constant("FD_ABS", 1e-12, "m",
              "absolute part of the sinkage difference step (a wheel at z = 0)"),
+    Constant("CONE_STICK_MARGIN", 1e-9, "-",
+             "coulomb's advance: a wheel whose ‖F_T‖ is below μ F_n (1 − this) stuck (its anchor "
+             "stretches); on the cone it slid (the anchor sits at the cone force)"),
+    Constant("SLIP_DIR_MIN", 1e-14, "m/s",
+             "coulomb: a tangential speed below this has no direction (the slip direction stays 0)"),
+    Constant("CONE_EXIT_REL", 1e-12, "-",
+             "coulomb's active set: a sticking wheel leaves the cone (and slides) when ‖F_T‖ > "
+             "μ F_n (1 + this) + this N; also its relative test of a pushing normal force"),
 )
 
 _VALUES = {c.name: c.value for c in NUMERICS}
@@ -55,6 +63,9 @@ AXLE_NORMAL_TOL: float = _VALUES["AXLE_NORMAL_TOL"]
 Q_MATCH_TOL: float = _VALUES["Q_MATCH_TOL"]
 FD_REL: float = _VALUES["FD_REL"]
 FD_ABS: float = _VALUES["FD_ABS"]
+CONE_STICK_MARGIN: float = _VALUES["CONE_STICK_MARGIN"]
+SLIP_DIR_MIN: float = _VALUES["SLIP_DIR_MIN"]
+CONE_EXIT_REL: float = _VALUES["CONE_EXIT_REL"]
 
 
 def table() -> str:

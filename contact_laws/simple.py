@@ -61,6 +61,7 @@ import numpy as np
 
 from . import _jit
 from ._linalg import lu as _lu, lu_solve as _lu_solve
+from .numerics import CONE_EXIT_REL, CONE_STICK_MARGIN, SLIP_DIR_MIN
 from .base import (MODE_DYNAMICS, MODE_EXPLICIT, MODE_ROWS, SC_DEPTH, SC_Z, ConstraintRows,
                    ContactLaw, ContactProblem, LawKernel, LawOutput, as_floats, check_int,
                    check_range, no_state_advance, param, register)
@@ -500,7 +501,7 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                     for b in range(3):
                         acc += W[3 * i + 2, 3 * j + b] * x[j, b]
                 u_n = u_free[i, 2] + h * acc
-                if k_n * z[i] - cn * u_n > 1e-12 * (k_n * z[i] + cn * abs(u_n)):
+                if k_n * z[i] - cn * u_n > CONE_EXIT_REL * (k_n * z[i] + cn * abs(u_n)):
                     active[i] = True
                     back = True
         if back:
@@ -519,7 +520,7 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
             F_t, F_l = x[i, 0], x[i, 1]
             norm_F = np.sqrt(F_t * F_t + F_l * F_l)
             if mode[i] == 0:
-                if norm_F > mu * x[i, 2] * (1 + 1e-12) + 1e-12:    # leaves the cone: slide
+                if norm_F > mu * x[i, 2] * (1 + CONE_EXIT_REL) + CONE_EXIT_REL:    # leaves the cone
                     s_dir[i, 0] = -F_t / norm_F
                     s_dir[i, 1] = -F_l / norm_F
                     mode[i] = 1
@@ -535,7 +536,7 @@ def _coulomb_iterate(W, u_free, z, in_contact, delta, s_dir, h, mu, k_n, d_n, k_
                 mode[i] = 0
                 changed = True
                 continue
-            if norm_u > 1e-14:
+            if norm_u > SLIP_DIR_MIN:
                 nd0, nd1 = ut / max(norm_u, 1e-300), ul / max(norm_u, 1e-300)
             else:
                 nd0, nd1 = s_dir[i, 0], s_dir[i, 1]
@@ -611,7 +612,7 @@ def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
         if not in_contact[i]:
             continue
         F_t, F_l = lam_applied[i, 0], lam_applied[i, 1]
-        stuck = np.sqrt(F_t * F_t + F_l * F_l) < mu * lam_applied[i, 2] * (1 - 1e-9)
+        stuck = np.sqrt(F_t * F_t + F_l * F_l) < mu * lam_applied[i, 2] * (1 - CONE_STICK_MARGIN)
         ut, ul = u_next[i, 0], u_next[i, 1]
         if stuck:       # the anchor stretches by h u_T
             delta_new[i, 0] = delta[i, 0] + h * ut
@@ -620,7 +621,7 @@ def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
             delta_new[i, 0] = -F_t / k_t
             delta_new[i, 1] = -F_l / k_t
             norm_u = np.sqrt(ut * ut + ul * ul)
-            if norm_u > 1e-14:
+            if norm_u > SLIP_DIR_MIN:
                 s_dir[i, 0] = ut / max(norm_u, 1e-300)
                 s_dir[i, 1] = ul / max(norm_u, 1e-300)
     return delta_new, s_dir, True

@@ -121,7 +121,7 @@ def _axis(jm, kind: int) -> np.ndarray:
     return np.array(S[3:6] if kind != PRISMATIC else S[0:3], dtype=float)
 
 
-@njit
+@njit(inline=True)
 def _mul33(A, B):
     """A B for 3 × 3 matrices as row-major 9-tuples."""
     return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6], A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
@@ -132,7 +132,7 @@ def _mul33(A, B):
             A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
 
 
-@njit
+@njit(inline=True)
 def _rot(A, k_axis, ax, ay, az, c, s):
     """A · Rot(a, c, s), A a row-major 9-tuple; ``k_axis`` < 3: a = e_k, only the two other
     columns change (column i1 → c A_i1 + s A_i2, column i2 → c A_i2 − s A_i1)."""
@@ -154,7 +154,7 @@ def _rot(A, k_axis, ax, ay, az, c, s):
                       ax * az * c1 - ay * s, ay * az * c1 + ax * s, c + az * az * c1))
 
 
-@njit
+@njit(inline=True)
 def _quat(x, y, z, w):
     """R(x, y, z, w) as Eigen's ``toRotationMatrix`` (not normalised), a row-major 9-tuple."""
     tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z

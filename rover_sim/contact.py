@@ -427,7 +427,7 @@ def _fill(M, by_slot, n_w, H_w, plane, ti, tf, v, J, out, inc):
     return err
 
 
-@njit
+@njit(inline=True)
 def _buffers(raw, nw, nv):
     """The float and bool parts of a :class:`ContactData` buffer (one argument to dispatch
     instead of two)."""

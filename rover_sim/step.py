@@ -41,7 +41,7 @@ from .contact import _buffers, _fill, _offsets_jit
 # Dense factorisations and substitutions: contact_laws._linalg (shared with the coulomb law).
 
 
-@njit
+@njit(inline=True)
 def _eps(S):
     """KKT_EPS_REL × the mean |diagonal| (≥ KKT_EPS_FLOOR): the regularisation of redundant rows
     (contact_laws.numerics)."""
@@ -557,7 +557,7 @@ def pack_constants(ops, vals, sup, jt, sel, A_J, r, b, h, g, alpha, plane, nw, n
     return ci, cf
 
 
-@njit
+@njit(inline=True)
 def _take(a, o, n):
     return a[o:o + n], o + n
 
@@ -652,19 +652,19 @@ def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, ta
 # What a mode puts around the law (so that a law's step compiles only the solves it uses):
 # ``pre`` builds the Delassus operator (MODE_DYNAMICS) or nothing; ``solve`` is the plain KKT
 # solve or the one with the law's constraint rows (MODE_ROWS).
-@njit
+@njit(inline=True)
 def _no_dynamics(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
     return True
 
 
-@njit
+@njit(inline=True)
 def _solve_plain(M, nle, f, D, h, A_w, u_c, lam, G, use_G, sup, A_J, b_J, v, Lr, mask, target,
                  uni, v_next, hv, mu, mu_w, u_next, lam_out, tau):
     return kkt_plain(M, nle, f, D, h, A_w, u_c, lam, G, use_G, sup, A_J, b_J, v, Lr, v_next, hv,
                      mu, u_next, lam_out, tau)
 
 
-@njit
+@njit(inline=True)
 def _solve_rows(M, nle, f, D, h, A_w, u_c, lam, G, use_G, sup, A_J, b_J, v, Lr, mask, target,
                 uni, v_next, hv, mu, mu_w, u_next, lam_out, tau):
     return kkt_rows(M, nle, f, D, h, A_w, u_c, lam, G, use_G, sup, A_J, b_J, v, mask, target, uni,
