@@ -45,6 +45,12 @@ NUMERICS: tuple[Constant, ...] = (
              "∂/∂s (absolute in s); ~sqrt of the quadrature's smoothness, G to ~1e-5"),
     Constant("FD_ABS", 1e-12, "m",
              "absolute part of the sinkage difference step (a wheel at z = 0)"),
+    Constant("CONSTRAINT_RESIDUAL_REL", 1e-6, "-",
+             "the KKT rank check: an active constraint row whose residual |â·v − b̂| after the "
+             "solve exceeds this × (|b̂| + Σ|â_i v_i|) cannot hold with the others (contradictory "
+             "rows); consistent redundant rows leave ~KKT_EPS_REL"),
+    Constant("CONSTRAINT_RESIDUAL_ABS", 1e-9, "m/s, rad/s",
+             "the absolute part of that test (a rover at rest: every term ~0)"),
     Constant("CONE_STICK_MARGIN", 1e-9, "-",
              "coulomb's advance: a wheel whose ‖F_T‖ is below μ F_n (1 − this) stuck (its anchor "
              "stretches); on the cone it slid (the anchor sits at the cone force)"),
@@ -64,6 +70,8 @@ Q_MATCH_TOL: float = _VALUES["Q_MATCH_TOL"]
 FD_REL: float = _VALUES["FD_REL"]
 FD_ABS: float = _VALUES["FD_ABS"]
 CONE_STICK_MARGIN: float = _VALUES["CONE_STICK_MARGIN"]
+CONSTRAINT_RESIDUAL_REL: float = _VALUES["CONSTRAINT_RESIDUAL_REL"]
+CONSTRAINT_RESIDUAL_ABS: float = _VALUES["CONSTRAINT_RESIDUAL_ABS"]
 SLIP_DIR_MIN: float = _VALUES["SLIP_DIR_MIN"]
 CONE_EXIT_REL: float = _VALUES["CONE_EXIT_REL"]
 

@@ -197,7 +197,10 @@ def _check_forces(scn, sim, trace) -> None:
 
 def _diverged(scn, exc) -> Exception:
     from .scenario import ScenarioError
+    from .simulator import ContradictoryConstraints
 
+    if isinstance(exc, ContradictoryConstraints):
+        return ScenarioError(scn.file, "contact.law", f"{exc}; a smaller step will not help")
     return ScenarioError(scn.file, "sim", f"{exc}; try a smaller sim.dt or other contact.params")
 
 

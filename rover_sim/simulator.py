@@ -56,6 +56,16 @@ class SimulationDiverged(RuntimeError):
         self.step, self.t, self.what = step, t, what
 
 
+class ContradictoryConstraints(SimulationDiverged):
+    """Constraint rows that cannot all hold (the KKT rank check of :mod:`rover_sim.step`)."""
+
+    def __init__(self, step: int, t: float):
+        RuntimeError.__init__(self, f"at step {step} (t = {t:.6g} s) the constraint rows contradict "
+                              "each other: rank-deficient rows whose targets disagree (e.g. "
+                              "ideal_rolling on a rig that prescribes slip)")
+        self.step, self.t, self.what = step, t, "contradictory constraints"
+
+
 @dataclass
 class StepResult:
     """One step from (q, v, t): the new state, and what acted over the step (copies)."""
@@ -222,13 +232,15 @@ class Simulator:
                 q, v, data.M, data.nle, data.J, cmd_val, cmd_rate, self._ti, self._tf, n_w, H_w,
                 self._ci, self._cf, kern.prm, kern.tab, data.state, st_next, data.raw, data.wf,
                 data.wb, q_next, v_next)
-            if status == 3:          # the law's own solve was singular (status 2 + 1)
+            if status == 11:         # the law's own solve was singular (status 10 + 1)
                 status = 1
-            elif status >= 2:
+            elif status >= 10:
                 raise ValueError(f"law '{self.law.name}': per-wheel arrays of inconsistent shapes")
         else:
             status, vmax, power, err, st_next = self._generic(data, cmd_val, cmd_rate, n_w, H_w,
                                                               q_next, v_next)
+        if status == S.STATUS_CONTRADICTORY:
+            raise ContradictoryConstraints(data.k, t)
         if status:
             raise np.linalg.LinAlgError("Singular matrix")
         if err > Q_MATCH_TOL:

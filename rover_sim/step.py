@@ -20,7 +20,12 @@ the floating base and the joints between it and the wheel), so ``A_iᵀ G_i A_i`
 factorisations LAPACK's ``potrf``/``getrf`` compute, written out for n ≈ 20).  Pinocchio's CRBA
 fills only the upper triangle of M, which is all these kernels read.
 
-Status codes: 0 ok, 1 singular M̃ or Schur complement (the caller raises ``LinAlgError``).
+Status codes: 0 ok, 1 singular M̃ or Schur complement (the caller raises ``LinAlgError``),
+4 (``STATUS_CONTRADICTORY``) constraint rows that cannot all hold: after the solve, an active row's
+residual ``|â·v_{k+1} − b̂|`` exceeds ``CONSTRAINT_RESIDUAL_REL`` of its terms (plus
+``CONSTRAINT_RESIDUAL_ABS``) (rank-deficient rows
+whose targets disagree, e.g. ideal rolling on a rig that prescribes slip; redundant rows that agree
+leave ~1e-10).
 """
 from __future__ import annotations
 
@@ -30,7 +35,10 @@ import types
 import numpy as np
 
 from contact_laws._jit import njit
-from contact_laws.numerics import KKT_EPS_REL, KKT_EPS_FLOOR
+from contact_laws.numerics import (CONSTRAINT_RESIDUAL_ABS, CONSTRAINT_RESIDUAL_REL, KKT_EPS_FLOOR,
+                                   KKT_EPS_REL)
+
+STATUS_CONTRADICTORY = 4
 from contact_laws._linalg import (chol, chol_backward, chol_forward, dot, factor,  # noqa: F401
                                   fsolve, lu, lu_solve)
 
@@ -332,6 +340,20 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
     for i in range(nw):
         for a in range(6):
             lam_out[i, a] += mu_w[i, a] / h
+    # the rank check: redundant rows that agree are solved exactly (to the regularisation);
+    # rows that cannot all hold (ideal rolling against a prescribed slip) leave a residual
+    res, scale = 0.0, 0.0
+    for k in range(n_c):
+        if k < nJ or wheel_on[cand[k - nJ] // 6]:
+            s, a_v = -b_c[k], abs(b_c[k])
+            for i in range(n):
+                t_ = A_c[k, i] * v_next[i]
+                s += t_
+                a_v += abs(t_)
+            res = max(res, abs(s))
+            scale = max(scale, a_v)
+    if res > CONSTRAINT_RESIDUAL_REL * scale + CONSTRAINT_RESIDUAL_ABS:
+        return STATUS_CONTRADICTORY, vmax, power
     return 0, vmax, power
 
 
@@ -618,7 +640,7 @@ def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, ta
     """One whole step of a built-in law: :func:`contact_actuate`, the Delassus operator if the
     law asks for it (:func:`dyn_build`), the law's kernel, :func:`solve_update`, the law's state
     update.  Returns ``(status, max |v_{k+1}|, τ·v_{k+1}, q-check residual)``; status 0 ok,
-    1 singular, 2 + the law's own nonzero status.
+    1 singular, 4 contradictory rows, 10 + the law's own nonzero status.
 
     A template, not a kernel: :func:`_specialise` makes one copy per law whose globals
     ``LAW_EVALUATE``, ``LAW_ADVANCE``, ``PRE``, ``SOLVE`` and ``USE_G`` are that law's, and compiles
@@ -639,7 +661,7 @@ def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, ta
     s = LAW_EVALUATE(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G, mask, target,
                  uni)
     if s != 0:
-        return 2 + s, 0.0, 0.0, err
+        return 10 + s, 0.0, 0.0, err
     status, vmax, power = SOLVE(M, nle, f, D, h, A_w, u_c, lam, G, USE_G, sup, A_J, b_J, v, Lr,
                                 mask, target, uni, v_next, hv, mu, mu_w, u_next, lam_out, tau)
     if status != 0:

@@ -61,9 +61,9 @@ class SteadyRow:
 
 # ------------------------------------------------------------------------- force sanity
 def force_limit(sim) -> float:
-    """N or N·m: larger contact or constraint forces mean the run has blown up or its
-    constraints contradict each other (ideal rolling with a prescribed slip); 1000 × the
-    rover's weight, at least 1e6."""
+    """N or N·m: larger contact or constraint forces in a trace mean the run has blown up
+    (``rover-sim run`` checks the trace against it); 1000 × the rover's weight, at least 1e6.
+    Contradictory constraints are caught in the step itself (the KKT rank check)."""
     return max(1e6, 1e3 * sim.model.total_mass * sim.gravity)
 
 
@@ -75,8 +75,7 @@ def first_excess(values: np.ndarray, limit: float) -> int | None:
 
 
 def excess_message(what: str, value: float, limit: float) -> str:
-    return (f"{what} reached {value:.3g} (limit {limit:.3g}): the step is unstable or the "
-            "constraints contradict each other (e.g. ideal_rolling with a prescribed slip)")
+    return f"{what} reached {value:.3g} (limit {limit:.3g}): the step is unstable"
 
 
 # ------------------------------------------------------------------------------ detection
@@ -124,7 +123,7 @@ class SteadyState:
         W, rad = rig["load_N"], rig["radius"]
         self.win = _Windows(max(1, int(round(tb.window / sim.h))),
                             np.array([1e-4, 0.05 * W, 0.05 * W * rad, 0.05 * W]), tb.tol)
-        self.min_time, self.limit, self.h = tb.min_time, force_limit(sim), sim.h
+        self.min_time, self.h = tb.min_time, sim.h
         self.progress = progress
         self.steady, self.t = False, 0.0
 
@@ -132,10 +131,6 @@ class SteadyState:
         lam_rows = data.mu / self.h
         x = np.array([data.contact.z[self.iw], -lam_rows[self.i_car], lam_rows[self.i_whl],
                       data.lam_out[self.iw, 2]])
-        big = float(np.max(np.abs(x[1:])))
-        if not big <= self.limit:
-            raise SimulationDiverged(data.k - 1, data.t_prev,
-                                     excess_message("a test-bed force", big, self.limit))
         self.t = data.t
         if self.win.add(x):
             if self.progress is not None:

@@ -246,3 +246,20 @@ def test_simulator_without_a_joint_table_uses_pinocchio_integrate(monkeypatch):
     monkeypatch.undo()
     d_a, d_b = run(r), run(Run(ref.sim, ref.q0, ref.v0, r.n_steps))
     assert np.max(np.abs(d_a.q - d_b.q)) <= 1e-9
+
+
+def test_rank_check_refuses_contradictory_rows_and_keeps_redundant_ones():
+    from rover_sim.simulator import ContradictoryConstraints
+
+    # ideal rolling on a rig that prescribes 20 % slip: the rolling row v_t = 0 cannot hold with
+    # the carriage and spin rows; at 0 % slip the same rows agree
+    bad = build(load_scenario(SCENARIOS / "single_wheel_slip_sweep.toml", ["testbed.slip=0.2"],
+                              law="ideal_rolling"))
+    with pytest.raises(ContradictoryConstraints, match="contradict"):
+        run(Run(bad.sim, bad.q0, bad.v0, 200))
+    good = build(load_scenario(SCENARIOS / "single_wheel_slip_sweep.toml", ["testbed.slip=0.0"],
+                               law="ideal_rolling"))
+    run(Run(good.sim, good.q0, good.v0, 200))
+    # six rolling wheels on one chassis: redundant rows that agree (rank < rows) pass
+    rb = build(load_scenario(SCENARIOS / "rocker_bogie_flat_sand.toml", law="ideal_rolling"))
+    run(Run(rb.sim, rb.q0, rb.v0, 200))
