@@ -3,8 +3,8 @@
 Each hot path (contact geometry, every built-in law, the KKT solve, the configuration update) is
 written once, as a loop-level kernel decorated with :func:`njit`.  Numba compiles it to machine
 code; with ``ROVER_SIM_JIT=0`` (read once, here, at import) the *same* functions run as plain
-Python, for debugging with a Python debugger or coverage — slowly (≈ 100× slower), never as a
-second implementation.  What checks the kernels are the oracles in ``tests/`` written from the
+Python, for debugging with a Python debugger or coverage — slowly (≈ 200× slower on the main
+job), never as a second implementation.  What checks the kernels are the oracles in ``tests/`` written from the
 equations (dense solves, scipy quadrature, Pinocchio's kinematics).
 
 Options, and why:

@@ -66,7 +66,7 @@ How to add a contact law
     parameters as one float array (:func:`as_floats`; counts as ints via :func:`check_int`: an
     int parameter would compile a second version), tables as one 2-D float array, and the state
     packed in one float array (:meth:`ContactLaw.pack_state` / :meth:`ContactLaw.unpack_state`).
-    Add its three-line wrapper ``step_<law>`` to ``rover_sim/step.py`` (``FUSED``): the
+    Add its line ``step_<law> = _specialise(...)`` to ``rover_sim/step.py`` (``FUSED``): the
     simulator then runs the whole step after Pinocchio in one compiled call.
     ``tests/test_step.py`` checks that fused step against the generic path and against a dense
     KKT solve; the law's own oracle (``tests/test_<law>_oracle.py``) checks the kernel against
@@ -220,8 +220,9 @@ def no_state_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, s
 
 
 def scalars(problem: "ContactProblem") -> np.ndarray:
-    """The ``sc`` rows of a kernel (SCALARS order) from a :class:`ContactProblem`; every per-wheel
-    array must have nw entries (a kernel reads without bounds checks)."""
+    """The ``sc`` rows of a kernel (SCALARS order) from a :class:`ContactProblem`, for a law's
+    Python ``evaluate``; every per-wheel array must have nw entries (a kernel reads without
+    bounds checks)."""
     nw = problem.nw
     sc = np.empty((len(SCALARS), nw))
     for k, name in enumerate(SCALARS):
@@ -235,53 +236,6 @@ def scalars(problem: "ContactProblem") -> np.ndarray:
     if np.shape(problem.in_contact) != (nw,) or np.shape(problem.u_c) != (nw, 6):
         raise ValueError(f"ContactProblem: in_contact must be ({nw},) and u_c ({nw}, 6)")
     return sc
-
-
-def _per_wheel(x, nw: int) -> np.ndarray:
-    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), (nw,)))
-
-
-def kernel_evaluate(kern: LawKernel, problem: "ContactProblem", st: np.ndarray) -> "LawOutput":
-    """``ContactLaw.evaluate`` through a law's kernel (the Python API of a built-in law; the
-    simulator's fused step calls the same kernel directly)."""
-    nw = problem.nw
-    lam, G = np.zeros((nw, 6)), np.zeros((nw, 6, 6))
-    mask = np.zeros((nw, 6), dtype=np.bool_)
-    target = np.zeros((nw, 6))
-    uni = np.zeros((nw, 6), dtype=np.bool_)
-    if kern.mode == MODE_DYNAMICS:
-        if problem.dyn is None:
-            raise ValueError("this law needs the step's dynamics (problem.dyn)")
-        W = np.ascontiguousarray(problem.dyn.delassus(kern.rows), dtype=float)
-        u_free = np.ascontiguousarray(problem.dyn.u_free(), dtype=float)
-    else:
-        W, u_free = np.zeros((0, 0)), np.zeros((nw, 6))
-    st = np.ascontiguousarray(st, dtype=float)
-    status = kern.evaluate(float(problem.h), float(problem.gravity), kern.prm, kern.tab,
-                           _per_wheel(problem.r, nw), _per_wheel(problem.b, nw), scalars(problem),
-                           np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
-                           np.ascontiguousarray(problem.u_c, dtype=float), W, u_free, st,
-                           np.empty_like(st), lam, G, mask, target, uni)
-    if status:
-        raise FloatingPointError(f"law kernel status {status}")
-    if kern.mode == MODE_ROWS:
-        return LawOutput(lam_w=lam, rows=ConstraintRows(mask, target, uni))
-    return LawOutput(lam_w=lam, G=G if kern.mode == MODE_EXPLICIT else None)
-
-
-def kernel_advance(kern: LawKernel, problem: "ContactProblem", st: np.ndarray, u_next: np.ndarray,
-                   lam_applied: np.ndarray) -> np.ndarray:
-    """``ContactLaw.advance`` through a law's kernel: the new packed state."""
-    nw = problem.nw
-    st_next = np.empty(kern.n_state * nw if kern.n_state else 0)
-    kern.advance(float(problem.h), kern.prm, kern.tab, _per_wheel(problem.r, nw),
-                 _per_wheel(problem.b, nw), scalars(problem),
-                 np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
-                 np.ascontiguousarray(problem.u_c, dtype=float),
-                 np.ascontiguousarray(u_next, dtype=float),
-                 np.ascontiguousarray(lam_applied, dtype=float),
-                 np.ascontiguousarray(st, dtype=float), st_next)
-    return st_next
 
 
 @dataclass(frozen=True)

@@ -64,8 +64,9 @@ slips −0.5…0.9, wheels r = 0.058–0.4 m, with and without rebound, lateral 
 4.2e-4 of the gross magnitude ∫|terms| (T in skid, where τ changes sign, converges slowest).
 Outside that grid the fixed rule converges more slowly, about as n_quad⁻³: deeper than r/2, in
 harder skid (s < −0.5, where τ changes sign along the arc with a large ν) or sliding sideways
-(|tan β| > 10, the lateral shear saturating in a thin layer behind θ_f), up to ~1.3 % with 8
-points and 0.3 % with 16 (measured in tests/test_bekker_oracle.py).
+(|tan β| > 10, the lateral shear saturating in a thin layer behind θ_f), up to ~4.6 % with 8
+points, 1 % with 16 and 0.24 % with 32 (worst case found: z⁺ = 0.99 r, s = −0.75;
+tests/test_bekker_oracle.py).
 
 Wheels moving backwards (rω and v negative) are the mirror image: the kernel works with |motion|
 and :class:`BekkerLaw` orients the result (the slip ratio is invariant under reversal); the law

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contact_laws._jit import njit
+from contact_laws.base import SCALARS
 from contact_laws.kinematics import SLIP_EPS, slip_angle_1, slip_ratio_1
 from contact_laws.numerics import AXLE_NORMAL_TOL, Q_MATCH_TOL
 
@@ -275,7 +276,7 @@ class WheelContact:
 # ``ti`` int64: row 0 = (nc, nw), rows 1 … nc the chain of rover_sim._fk (columns K_*), then one
 # row per wheel (columns WI_*); ``tf`` float64: rows 0 … nc − 1 the chain (columns F_*), then one
 # row per wheel (columns WF_*), then the plane (columns WP_*).
-_SCALARS = ("depth", "z", "omega", "v_x", "v_y", "v_z", "slip", "slip_angle")
+_SCALARS = SCALARS  # the order law kernels read (contact_laws.base: the step passes a view)
 _N_SCALARS = len(_SCALARS)
 
 

@@ -93,8 +93,8 @@ class SimData:
     t_prev, state_prev`` the state the step started from; ``contact`` (a
     :class:`~rover_sim.contact.ContactData`) its contact at (q_prev, v_prev); ``lam_out`` the
     wrench applied over the step, ``tau`` the actuator efforts, ``mu`` the joint-row impulses
-    (``mu / h`` the multipliers), ``vmax`` and ``power``.  These arrays are overwritten by the
-    next step: copy what must last (``contact.copy()``)."""
+    (``mu / h`` the multipliers), ``vmax`` and ``power``.  These arrays, and a packed law
+    state, are overwritten by the next steps: copy what must last (``contact.copy()``)."""
 
     def __init__(self, sim: "Simulator"):
         m, nw, nv, nJ = sim.model, sim.nw, sim.model.nv, sim.actuation.n_rows
@@ -120,6 +120,16 @@ class SimData:
         self.k = 0                   # steps taken since reset
         self.state = self.state_prev = None
         self.vmax = self.power = math.nan
+        self._st_bufs = (None, None)    # the packed law state's two buffers, owned by this data
+
+    def next_state_buffer(self) -> np.ndarray:
+        """The buffer the fused step writes the new packed state into: of this data's two the one
+        that is not the current state (a caller's state array is never written)."""
+        a, b = self._st_bufs
+        if a is None or a.shape != self.state.shape:
+            a, b = np.empty_like(self.state), np.empty_like(self.state)
+            self._st_bufs = (a, b)
+        return b if self.state is a else a
 
     def reset(self, q: np.ndarray, v: np.ndarray, t: float = 0.0, state: Any = None) -> None:
         """Start from (q, v) at time t with the law state ``state`` (the simulator's initial
@@ -227,7 +237,7 @@ class Simulator:
         q_next, v_next = data.q_prev, data.v_prev          # the buffers of two steps ago
         if self._fused is not None and isinstance(data.state, np.ndarray):
             kern = self.kernel
-            st_next = np.empty_like(data.state)
+            st_next = data.next_state_buffer()
             status, vmax, power, err = self._fused(
                 q, v, data.M, data.nle, data.J, cmd_val, cmd_rate, self._ti, self._tf, n_w, H_w,
                 self._ci, self._cf, kern.prm, kern.tab, data.state, st_next, data.raw, data.wf,
@@ -319,7 +329,8 @@ class Simulator:
         loop uses :meth:`advance`)."""
         data.reset(q, v, t, state)
         self.advance(data)
-        return StepResult(data.q.copy(), data.v.copy(), data.state, data.contact.copy(),
+        state = data.state.copy() if isinstance(data.state, np.ndarray) else data.state
+        return StepResult(data.q.copy(), data.v.copy(), state, data.contact.copy(),
                           data.lam_out.copy(), data.tau.copy(), self.row_names,
                           data.mu / self.h, data.vmax, data.power)
 

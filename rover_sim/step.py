@@ -517,8 +517,6 @@ def integrate_q(q, dq, jt, q_next):
 
 
 # ----------------------------------------------------------------------------- the whole step
-# Law kernel modes (contact_laws.base.LawKernel)
-MODE_EXPLICIT, MODE_ROWS, MODE_DYNAMICS = 0, 1, 2
 
 
 @njit
@@ -543,12 +541,13 @@ def solve_update(rows, M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J
     """The KKT solve (:func:`kkt_plain`, or :func:`kkt_rows` for a law's constraint rows) and
     the configuration update :func:`integrate_q`.  Returns ``(status, max |v_{k+1}|, τ·v)``."""
     if rows:
-        status, vmax, power = kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J,
-                                       b_J, v, mask, target, unilateral, v_next, hv, mu, mu_w,
-                                       u_next, lam_out, tau)
+        status, vmax, power = _solve_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J,
+                                          b_J, v, Lr, mask, target, unilateral, v_next, hv, mu,
+                                          mu_w, u_next, lam_out, tau)
     else:
-        status, vmax, power = kkt_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J,
-                                        b_J, v, Lr, v_next, hv, mu, u_next, lam_out, tau)
+        status, vmax, power = _solve_plain(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J,
+                                           b_J, v, Lr, mask, target, unilateral, v_next, hv, mu,
+                                           mu_w, u_next, lam_out, tau)
     if status == 0:
         integrate_q(q, hv, jt, q_next)
     return status, vmax, power
@@ -672,8 +671,8 @@ def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, ta
 
 
 # What a mode puts around the law (so that a law's step compiles only the solves it uses):
-# ``pre`` builds the Delassus operator (MODE_DYNAMICS) or nothing; ``solve`` is the plain KKT
-# solve or the one with the law's constraint rows (MODE_ROWS).
+# ``PRE`` builds the Delassus operator (contact_laws.base.MODE_DYNAMICS) or nothing; ``SOLVE`` is
+# the plain KKT solve or the one with the law's constraint rows (MODE_ROWS).
 @njit(inline=True)
 def _no_dynamics(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
     return True

@@ -40,9 +40,10 @@ TOL = {
     "quad_rel": 1e-3,
     # … deeper, in harder skid or sliding sideways: τ changes sign along the arc with a large
     # ν = 1/(1 + s), or the lateral shear saturates within a thin layer behind θ_f, and the fixed
-    # rule converges slowly (≈ n_quad⁻³); measured ≤ 1.3e-2 (GL-8, z⁺ = 0.94 r, s = −0.73) and
-    # 3.1e-3 (GL-16); 1.2e-3 at tan β = 500
-    "quad_rel_hard": 3e-2,
+    # rule converges slowly (≈ n_quad⁻³); worst measured: 4.6e-2 with GL-8 and 1.0e-2 with GL-16
+    # (z⁺ = 0.99 r, s = −0.75, azimi_2013, r = 0.5 m: a hypothesis draw), 2.4e-3 with GL-32
+    "quad_rel_hard": 6e-2,       # GL-8 (the law's default)
+    "quad_rel_hard_16": 1.5e-2,  # GL-16
     # … plus an absolute floor for subnormal outputs (tan β ~ 1e-313, found by hypothesis in the
     # compiled-vs-NumPy tests this file replaces): their relative precision is gone; in units of
     # the smallest subnormal
@@ -66,10 +67,12 @@ def law(soil_name="dry_sand", soil_kw=None, **kw):
     return BekkerLaw(soil=soil, **kw)
 
 
-def quad_tol(z_over_r, s, tan_beta):
-    """The relative quadrature tolerance of each wheel (TOL: quad_rel or quad_rel_hard)."""
+def quad_tol(z_over_r, s, tan_beta, n_quad=8):
+    """The relative quadrature tolerance of each wheel (TOL: quad_rel, or quad_rel_hard for the
+    rule's n_quad)."""
     easy = (np.asarray(z_over_r) <= 0.5) & (np.asarray(s) >= -0.5) & (np.abs(tan_beta) <= 10.0)
-    return np.where(easy, TOL["quad_rel"], TOL["quad_rel_hard"])
+    hard = TOL["quad_rel_hard_16"] if n_quad >= 16 else TOL["quad_rel_hard"]
+    return np.where(easy, TOL["quad_rel"], hard)
 
 
 def assert_matches_oracle(L, p, label=""):
@@ -201,7 +204,8 @@ def test_law_matches_oracle_at_the_edges(label, params, soil_name, soil_kw):
 
 # ------------------------------------------------------------------ the bare Wong–Reece kernel
 @pytest.mark.interp
-@settings(max_examples=2 * N_RANDOM, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=2 * N_RANDOM, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          derandomize=True)
 @given(z_over_r=st.sampled_from([0.0, 1e-6, 1e-3, 0.02, 0.1, 0.3, 0.99, 1.0, 1.3]),
        s=st.floats(-1.0, 1.0), beta=st.floats(-1.4, 1.4), r=st.floats(0.05, 0.5),
        b=st.floats(0.03, 0.4), name=st.sampled_from(sorted(PRESETS)),
@@ -209,6 +213,8 @@ def test_law_matches_oracle_at_the_edges(label, params, soil_name, soil_kw):
        rear=st.sampled_from([0.0, 0.5]), nq=st.sampled_from([8, 16]))
 @example(z_over_r=0.99, s=0.8046524424417907, beta=2.2250738585e-313, r=0.1619997556128817,
          b=0.25, name="lete_sand", n1=0.0, lateral=False, bulldozing=True, rear=0.5, nq=16)
+@example(z_over_r=0.99, s=-0.75, beta=0.0, r=0.5, b=0.25, name="azimi_2013", n1=0.0,
+         lateral=False, bulldozing=False, rear=0.0, nq=8)   # the worst case found so far
 def test_wong_reece_matches_oracle(z_over_r, s, beta, r, b, name, n1, lateral, bulldozing, rear, nq):
     """``wong_reece`` (the law's row kernel over wheels) against quad of the same equations."""
     soil = get_soil(name)
@@ -219,12 +225,25 @@ def test_wong_reece_matches_oracle(z_over_r, s, beta, r, b, name, n1, lateral, b
     ref = wong_reece_reference(z, s, r, b, soil, beta=beta, rear_ratio=rear, lateral=lateral,
                                bulldozing=bulldozing)
     floor = TOL["subnormal_ulps"] * np.finfo(float).smallest_subnormal
-    rel = float(quad_tol(z_over_r, s, math.tan(beta)))
+    rel = float(quad_tol(z_over_r, s, math.tan(beta), nq))
     for key in ("F_t", "F_tau", "F_c", "F_n", "T", "F_l"):
         assert abs(out[key][0] - ref[key]) <= rel * ref["abs_" + key] + floor, \
             (key, out[key][0], ref[key])
     for key in ("theta_f", "theta_m", "theta_r"):
         assert math.isclose(out[key][0], ref[key], rel_tol=TOL["extras_rel"], abs_tol=0.0), key
+
+
+def test_fixed_rule_converges_in_hard_skid_at_depth():
+    """Where the 8-point rule is worst (z⁺ = 0.99 r, s = −0.75), doubling the points shrinks the
+    error against quad, and 32 points bring it under quad_rel's 1e-3 × 3."""
+    soil, r, b = get_soil("azimi_2013"), 0.5, 0.25
+    ref = wong_reece_reference(0.99 * r, -0.75, r, b, soil, lateral=False, bulldozing=False)
+    err = []
+    for nq in (8, 16, 32):
+        out = wong_reece(0.99 * r, -0.75, r, b, soil, n_quad=nq, lateral=False, bulldozing=False)
+        err.append(max(abs(out[k][0] - ref[k]) / ref["abs_" + k] for k in ("F_t", "F_n", "T")))
+    assert err[0] > err[1] > err[2]
+    assert err[2] <= 3 * TOL["quad_rel"]
 
 
 # ------------------------------------------------------------ pieces of the difference rows

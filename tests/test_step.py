@@ -34,7 +34,10 @@ TOL = {
     "actuation": 1e-12,       # f, D, b against the formulas: round-off of one division by h
     "dv": 1e-9,               # m/s, rad/s: Δv of one step against the dense KKT solve (M ~ 1e2 kg, h 1e-3)
     "lam_rel": 1e-7,          # applied wheel wrench, relative to the largest component
-    "fused_rel": 1e-12,       # fused against generic path: the same kernels, so round-off only
+    # fused against generic path: the same kernels, bit-identical but for coulomb when no wheel
+    # touches (the generic path then skips the Delassus build and factors M̃ in the other order:
+    # 2.3e-12 measured on the rocker-bogie)
+    "fused_rel": 1e-11,
 }
 
 CASES = [("rocker_bogie_flat_sand.toml", 300), ("four_wheel_skid_turn.toml", 200),
@@ -95,7 +98,7 @@ def test_actuation_matches_the_formulas():
     for mm in model.mimics:
         phi = q[model.iq(mm.joint)] - mm.multiplier * q[model.iq(mm.mimicked)] - mm.offset
         b_ref[f"mimic:{mm.joint}"] = -alpha * phi / h
-    assert np.max(np.abs(f - f_ref)) <= TOL["actuation"] * 100
+    assert np.max(np.abs(f - f_ref)) <= TOL["actuation"] * max(1.0, float(np.max(np.abs(f_ref))))
     assert np.array_equal(D, D_ref)
     assert set(act.row_names) == set(b_ref)
     for i, name in enumerate(act.row_names):
@@ -220,7 +223,7 @@ def test_fused_step_equals_the_generic_path(scenario, n_steps, law, monkeypatch)
         if not b[key].size:
             continue
         scale = max(float(np.max(np.abs(b[key]))), 1e-9)
-        assert np.max(np.abs(a[key] - b[key])) <= TOL["fused_rel"] * scale * n_steps, key
+        assert np.max(np.abs(a[key] - b[key])) <= TOL["fused_rel"] * scale, key
 
 
 def test_simulator_is_constant_and_data_is_the_workspace():
