@@ -87,6 +87,8 @@ MAX_FPS = 30.0            # animation frames per second of trace time, at most
 MAX_FRAMES = 1800         # frames in one animation, at most (60 s at 30 fps)
 TERRAIN_MAX_VERTICES = 6000
 PATH_MAX_POINTS = 4000
+MESHES_MAX_FACES = 200_000  # triangles of all mesh visuals together (≈ 24 B each in the page)
+MESH_MIN_FACES = 200        # a decimated mesh keeps at least this many
 RUT_MAX_SAMPLES = 20000   # trace samples stamped into the rut map, at most
 
 SAND = np.array([0.84, 0.76, 0.58])       # untouched soil
@@ -214,44 +216,385 @@ def _safe(name: str) -> str:
     return str(name).replace("/", "_") or "_"
 
 
-def link_visuals(urdf: str, pm: pin.Model, model: RoverModel | None = None) -> list[LinkVisuals]:
-    """Every URDF link with its visuals (primitives; mesh files are skipped) as meshcat objects."""
+def link_visuals(urdf: str, pm: pin.Model, model: RoverModel | None = None,
+                 packages: Mapping[str, str] | None = None, warn=None,
+                 max_faces: int | None = None) -> list[LinkVisuals]:
+    """Every URDF link with what playback draws for it, as meshcat objects.
+
+    Per link: its visuals (box, cylinder, sphere, and meshes whose files resolve,
+    :func:`resolve_uri`); if a mesh visual does not resolve or cannot be read, its collision
+    shapes instead (primitives and resolvable meshes), else its equivalent-inertia box; a wheel
+    also gets its spin bars.  Each substitution is one line through ``warn`` (default: stderr).
+    All meshes together keep at most ``max_faces`` triangles (:data:`MESHES_MAX_FACES`)."""
     import yourdfpy
 
+    warn = warn if warn is not None else _warn_stderr
     robot = yourdfpy.URDF.load(urdf, build_scene_graph=False, build_collision_scene_graph=False,
                                load_meshes=False, load_collision_meshes=False).robot
     colours = {m.name: m.color.rgba for m in robot.materials if m.color is not None}
     wheels = {w.name: w for w in model.wheels} if model is not None else {}
-    out = []
+    meshes = _MeshCache(urdf, packages)
+    plan = []   # per link: [(name, kind, payload, origin, rgba)], kind "prim" | "mesh"
     for link in robot.links:
         if not pm.existFrame(link.name, pin.BODY):
             continue
-        visuals = []
+        items, failed = [], []
         for k, v in enumerate(link.visuals):
-            g = v.geometry
-            T = np.asarray(v.origin, float) if v.origin is not None else np.eye(4)
-            if g.box is not None:
-                geom = mg.Box([float(s) for s in g.box.size])
-            elif g.cylinder is not None:
-                geom = mg.Cylinder(float(g.cylinder.length), float(g.cylinder.radius))
-                T = T @ _R_CYL
-            elif g.sphere is not None:
-                geom = mg.Sphere(float(g.sphere.radius))
-            else:
-                continue  # meshes: the project's URDFs have none
-            rgba = DEFAULT_COLOR
-            if v.material is not None:
-                if v.material.color is not None:
-                    rgba = tuple(v.material.color.rgba)
-                elif v.material.name in colours:
-                    rgba = tuple(colours[v.material.name])
-            mat = mg.MeshLambertMaterial(color=_hex(rgba), opacity=float(rgba[3]))
-            visuals.append(Visual(geom, mat, T, f"visual_{k}"))
+            rgba = _rgba(v.material, colours)
+            item = _geometry_item(f"visual_{k}", v.geometry, v.origin, rgba, meshes)
+            if isinstance(item, str):
+                failed.append((k, v.geometry.mesh.filename, item, rgba))
+            elif item is not None:
+                items.append(item)
+        if failed:
+            items += _fallback_items(link, failed, meshes, urdf, warn)
+        plan.append((link, items))
+    budget = MESHES_MAX_FACES if max_faces is None else int(max_faces)
+    caps = meshes.face_caps([it for _, items in plan for it in items if it[1] == "mesh"], budget)
+    if caps:
+        total = sum(meshes.n_faces(it[2]) for _, items in plan for it in items if it[1] == "mesh")
+        warn(f"{urdf}: meshes: {total} triangles in all, above playback's limit of {budget}: "
+             f"{len(caps)} mesh file(s) decimated (vertex clustering) to fit")
+    out = []
+    for link, items in plan:
+        visuals = [_visual(it, meshes, caps) for it in items]
         if link.name in wheels:
             visuals += _spin_markers(wheels[link.name])
         out.append(LinkVisuals(link.name, f"rover/{_safe(link.name)}",
                                pm.getFrameId(link.name, pin.BODY), tuple(visuals)))
     return out
+
+
+def _warn_stderr(msg: str) -> None:
+    print(f"rover-sim: warning: playback: {msg}", file=sys.stderr, flush=True)
+
+
+def _rgba(material, colours) -> tuple | None:
+    """The URDF colour of a visual (inline or by material name), None if it names none."""
+    if material is None:
+        return None
+    if material.color is not None:
+        return tuple(float(c) for c in material.color.rgba)
+    if material.name in colours:
+        return tuple(float(c) for c in colours[material.name])
+    return None
+
+
+def _geometry_item(name, g, origin, rgba, meshes):
+    """(name, kind, payload, origin, rgba) for one URDF geometry; a reason string if its mesh
+    does not resolve or cannot be read; None for an empty geometry."""
+    T = np.asarray(origin, float) if origin is not None else np.eye(4)
+    if g.box is not None:
+        return name, "prim", mg.Box([float(x) for x in g.box.size]), T, rgba
+    if g.cylinder is not None:
+        return (name, "prim", mg.Cylinder(float(g.cylinder.length), float(g.cylinder.radius)),
+                T @ _R_CYL, rgba)
+    if g.sphere is not None:
+        return name, "prim", mg.Sphere(float(g.sphere.radius)), T, rgba
+    if g.mesh is not None:
+        key = meshes.load(g.mesh.filename, g.mesh.scale)
+        return key if isinstance(key, str) else (name, "mesh", key, T, rgba)
+    return None
+
+
+def _fallback_items(link, failed, meshes, urdf, warn):
+    """What replaces a link's unreadable mesh visuals: its collision shapes, else the box with
+    its mass and principal moments, else nothing (spin bars and arrows stay)."""
+    rgba = next((f[3] for f in failed if f[3] is not None), None)
+    items = []
+    for k, c in enumerate(link.collisions):
+        item = _geometry_item(f"collision_{k}", c.geometry, c.origin, rgba, meshes)
+        if item is not None and not isinstance(item, str):
+            items.append(item)
+    what = f"its {len(items)} collision shape(s)" if items else None
+    if not items:
+        box = _inertia_box(link.inertial)
+        if box is not None:
+            size, T = box
+            items.append(("inertia_box", "prim", mg.Box(size), T,
+                          (rgba or DEFAULT_COLOR)[:3] + (0.6,)))
+            what = "its equivalent-inertia box"
+    for k, uri, why, _ in failed:
+        warn(f"{urdf}: link '{link.name}' visual {k}: mesh '{uri}' {why}; drawing "
+             f"{what or 'nothing for it (no collision shape or inertia)'} instead")
+    return items
+
+
+def _inertia_box(inertial):
+    """Side lengths (m) and pose of the uniform box with the link's mass and principal
+    moments: I_1 = m (b² + c²)/12 and cyclic, so a² = 6 (I_2 + I_3 − I_1)/m; None if massless."""
+    if inertial is None or inertial.mass is None or not inertial.mass > 0:
+        return None
+    m = float(inertial.mass)
+    I = np.asarray(inertial.inertia, float) if inertial.inertia is not None else np.zeros((3, 3))
+    moments, R = np.linalg.eigh(0.5 * (I + I.T))
+    sq = 6.0 * (moments.sum() - 2.0 * moments) / m
+    size = np.sqrt(np.clip(sq, 0.0, None))
+    size = np.maximum(size, 0.05 * max(size.max(), 1e-2))  # a rod or plate still shows
+    T = np.asarray(inertial.origin, float) if inertial.origin is not None else np.eye(4)
+    Rb = np.eye(4)
+    Rb[:3, :3] = R if np.linalg.det(R) > 0 else -R
+    return [float(x) for x in size], T @ Rb
+
+
+def _visual(item, meshes, caps) -> Visual:
+    name, kind, payload, T, rgba = item
+    if kind == "prim":
+        rgba = rgba or DEFAULT_COLOR
+        return Visual(payload, mg.MeshLambertMaterial(color=_hex(rgba), opacity=float(rgba[3])),
+                      T, name)
+    V, F, C = meshes.arrays(payload, caps.get(payload))
+    if rgba is None and C is not None and float(np.ptp(C, axis=0).max()) < 1e-6:
+        rgba, C = tuple(C[0].tolist()), None   # one colour in the file: a plain material
+    if rgba is not None or C is None:  # the URDF's colour wins over the file's own
+        rgba = rgba or DEFAULT_COLOR
+        mat = mg.MeshPhongMaterial(color=_hex(rgba), opacity=float(rgba[3]), flatShading=True)
+        C = None
+    else:
+        mat = mg.MeshPhongMaterial(color=0xFFFFFF, vertexColors=True, flatShading=True,
+                                   opacity=float(np.min(C[:, 3])))
+    return Visual(MeshGeometry(V, F, None if C is None else C[:, :3]), mat, T, name)
+
+
+# ------------------------------------------------------------------------------ meshes
+def resolve_uri(uri: str, urdf_path: str, packages: Mapping[str, str] | None = None) -> str | None:
+    """The file a URDF mesh ``filename`` names, or None if it names no existing file.
+
+    - ``package://PKG/REL``: ``packages[PKG]/REL`` if the mapping names PKG; otherwise, for each
+      ancestor directory D of the URDF (its own directory first): D itself if D is named PKG or
+      its ``package.xml`` says ``<name>PKG</name>``, then ``D/PKG``, then a child of D whose
+      ``package.xml`` names PKG; the first of these that holds REL wins.
+    - ``file:///ABS`` (percent-decoded): that path; ``file://REL``: REL from the URDF's directory.
+    - a plain path: absolute as is, relative from the URDF's directory.
+    - any other scheme (``http://``, ...): None.
+    """
+    from urllib.parse import unquote, urlsplit
+
+    base = os.path.dirname(os.path.abspath(os.fspath(urdf_path)))
+    uri = str(uri).strip()
+    parts = urlsplit(uri)
+    scheme = parts.scheme.lower() if len(parts.scheme) > 1 else ""   # "C:" is a drive
+    if scheme == "package":
+        pkg, rel = parts.netloc, unquote(parts.path).lstrip("/")
+        if not pkg or not rel:
+            return None
+        cands = []
+        if packages and pkg in packages:
+            cands.append(os.path.join(os.fspath(packages[pkg]), rel))
+        d = base
+        while True:
+            if os.path.basename(d) == pkg or _package_name(d) == pkg:
+                cands.append(os.path.join(d, rel))
+            cands.append(os.path.join(d, pkg, rel))
+            with contextlib.suppress(OSError):
+                for child in sorted(os.scandir(d), key=lambda e: e.name):
+                    if child.is_dir() and _package_name(child.path) == pkg:
+                        cands.append(os.path.join(child.path, rel))
+            parent = os.path.dirname(d)
+            if parent == d:
+                break
+            d = parent
+    elif scheme == "file":
+        path = unquote(parts.netloc + parts.path)
+        cands = [path if os.path.isabs(path) else os.path.join(base, path)]
+    elif scheme:
+        return None
+    else:
+        cands = [uri if os.path.isabs(uri) else os.path.join(base, uri)]
+    return next((os.path.normpath(c) for c in cands if os.path.isfile(c)), None)
+
+
+def _package_name(d: str) -> str | None:
+    """The ``<name>`` in ``d/package.xml`` (a ROS package), or None."""
+    import xml.etree.ElementTree as ET
+
+    path = os.path.join(d, "package.xml")
+    if not os.path.isfile(path):
+        return None
+    try:
+        el = ET.parse(path).getroot().find("name")
+    except (ET.ParseError, OSError):
+        return None
+    return el.text.strip() if el is not None and el.text else None
+
+
+class MeshGeometry(mg.Geometry):
+    """A triangle mesh as three.js's ``BufferGeometry``: positions (float32), optional vertex
+    colours, and the face index as Uint16Array when it fits (Uint32Array otherwise).  No normals
+    are sent: the material's ``flatShading`` takes each face's normal from screen-space
+    derivatives, which is what a CAD mesh wants and halves the bytes."""
+
+    __slots__ = ["vertices", "faces", "color"]
+
+    def __init__(self, vertices, faces, color=None):
+        super().__init__()
+        self.vertices = np.ascontiguousarray(vertices, dtype=np.float32)
+        self.faces = np.ascontiguousarray(faces, dtype=np.uint32)
+        self.color = None if color is None else np.ascontiguousarray(color, dtype=np.float32)
+
+    def lower(self, object_data):
+        attrs = {"position": _buffer(self.vertices, 3)}
+        if self.color is not None:
+            attrs["color"] = _buffer(self.color, 3)
+        small = len(self.vertices) <= 0xFFFF
+        index = self.faces.astype(np.uint16) if small else self.faces
+        return {"uuid": self.uuid, "type": "BufferGeometry",
+                "data": {"attributes": attrs, "index": _buffer(index, 1)}}
+
+
+_EXT = {np.dtype(np.float32): ("Float32Array", 0x17), np.dtype(np.uint16): ("Uint16Array", 0x14),
+        np.dtype(np.uint32): ("Uint32Array", 0x16)}   # msgpack-lite's typed-array ext codes
+
+
+def _buffer(a: np.ndarray, item_size: int) -> dict:
+    name, code = _EXT[a.dtype]
+    return {"itemSize": item_size, "type": name, "normalized": False,
+            "array": umsgpack.Ext(code, np.ascontiguousarray(a).tobytes())}
+
+
+class _MeshCache:
+    """Mesh files read once per (file, scale): vertices in the visual frame (m), faces, and
+    RGBA vertex colours from the file's own materials (None if it has none)."""
+
+    def __init__(self, urdf: str, packages):
+        self.urdf, self.packages = urdf, packages
+        self._raw: dict = {}
+        self._done: dict = {}
+
+    def load(self, uri: str, scale):
+        """A key for :meth:`arrays`, or why the mesh cannot be drawn (a short phrase)."""
+        path = resolve_uri(uri, self.urdf, self.packages)
+        if path is None:
+            return "not found" if not str(uri).lower().startswith(("http:", "https:")) \
+                else "not a local file"
+        s = np.ones(3) if scale is None else np.broadcast_to(np.asarray(scale, float), 3).copy()
+        key = (path, tuple(s.tolist()))
+        if key not in self._raw:
+            try:
+                self._raw[key] = _read_mesh(path, s)
+            except Exception as exc:  # trimesh and its format readers raise many kinds
+                why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                self._raw[key] = f"cannot be read ({why})"
+        raw = self._raw[key]
+        return raw if isinstance(raw, str) else key
+
+    def n_faces(self, key) -> int:
+        return len(self._raw[key][1])
+
+    def face_caps(self, items, budget: int) -> dict:
+        """Per mesh file, its triangle budget when all the meshes drawn (each use counted)
+        exceed ``budget``: every file scaled by the same factor; {} when they fit."""
+        uses: dict = {}
+        for it in items:
+            uses[it[2]] = uses.get(it[2], 0) + 1
+        total = sum(self.n_faces(k) * n for k, n in uses.items())
+        if total <= budget:
+            return {}
+        f = budget / total
+        return {k: max(MESH_MIN_FACES, int(self.n_faces(k) * f)) for k in uses}
+
+    def arrays(self, key, cap):
+        if (key, cap) not in self._done:
+            V, F, C = self._raw[key]
+            if cap is not None and len(F) > cap:
+                V, F, C, _ = decimate(V, F, cap, C)
+            self._done[key, cap] = V, F, C
+        return self._done[key, cap]
+
+
+def _read_mesh(path: str, scale: np.ndarray):
+    """Vertices (V, 3) m, faces (M, 3), vertex RGBA (V, 4) in [0, 1] or None.
+
+    trimesh reads STL, OBJ (with its .mtl), DAE (pycollada) and the formats it knows; a
+    COLLADA ``<unit meter="u"/>`` scales the file by u, as rviz and Gazebo do (trimesh and
+    coal ignore it); the ``up_axis`` is ignored (ROS files are Z up; so do coal and trimesh)."""
+    import trimesh
+
+    scene = trimesh.load(path, force="scene")
+    parts = [g for g in scene.dump(concatenate=False) if isinstance(g, trimesh.Trimesh)
+             and len(g.faces)]
+    if not parts:
+        raise ValueError("no triangles")
+    unit = _dae_unit(path) if path.lower().endswith(".dae") else 1.0
+    Vs, Fs, Cs, n, coloured = [], [], [], 0, False
+    for g in parts:
+        Vs.append(np.asarray(g.vertices, float))
+        Fs.append(np.asarray(g.faces, np.int64) + n)
+        rgba = _part_colour(g)
+        coloured |= rgba is not None
+        Cs.append(np.tile(rgba if rgba is not None else DEFAULT_COLOR, (len(g.vertices), 1)))
+        n += len(g.vertices)
+    V = np.concatenate(Vs) * (unit * scale)
+    if np.prod(scale) < 0:  # a mirroring scale turns the faces inside out: keep them outward
+        Fs = [F[:, ::-1] for F in Fs]
+    return V, np.concatenate(Fs), np.concatenate(Cs) if coloured else None
+
+
+def _part_colour(g):
+    """One RGBA in [0, 1] for a part: its material's main colour, or its mean face colour; None
+    for trimesh's default (a file with no colour)."""
+    vis = g.visual
+    try:
+        if vis.kind == "texture" and getattr(vis, "material", None) is not None:
+            c = np.asarray(vis.material.main_color, float)
+        elif vis.kind in ("face", "vertex"):
+            c = np.asarray(vis.main_color, float)
+        else:
+            return None
+    except Exception:  # a material trimesh half-read
+        return None
+    return tuple((c / 255.0).tolist())
+
+
+def _dae_unit(path: str) -> float:
+    """metres per file unit from a COLLADA file's ``<asset><unit meter=...>`` (1 if absent)."""
+    import re
+
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16).decode("utf-8", errors="replace")
+    asset = re.search(r"<asset>(.*?)</asset>", head, re.S)
+    m = re.search(r"<unit\b[^>]*\bmeter\s*=\s*\"([^\"]+)\"", asset.group(1) if asset else "")
+    try:
+        u = float(m.group(1)) if m else 1.0
+    except ValueError:
+        return 1.0
+    return u if math.isfinite(u) and u > 0 else 1.0
+
+
+def decimate(V: np.ndarray, F: np.ndarray, max_faces: int, C: np.ndarray | None = None):
+    """Vertex clustering (Rossignac & Borrel 1993): vertices in one cell of a cubic grid merge
+    into their mean, faces that collapse go; the grid is refined until at most ``max_faces``
+    remain.  Every vertex moves at most the cell's diagonal √3·h.  Returns V, F, C, h (m)."""
+    V = np.asarray(V, float)
+    F = np.asarray(F, np.int64)
+    if len(F) <= max_faces:
+        return V, F, C, 0.0
+    lo, ext = V.min(axis=0), float(np.ptp(V, axis=0).max()) or 1.0
+    n = max(2.0, math.sqrt(max_faces / 2.0))   # cells along the longest side; faces ~ 2 n²
+    while True:
+        h = ext / n
+        key = np.floor((V - lo) / h).astype(np.int64)
+        _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        inv = inv.ravel()
+        F2 = inv[F]
+        F2 = F2[(F2[:, 0] != F2[:, 1]) & (F2[:, 1] != F2[:, 2]) & (F2[:, 0] != F2[:, 2])]
+        _, first = np.unique(np.sort(F2, axis=1), axis=0, return_index=True)
+        F2 = F2[np.sort(first)]
+        if len(F2) <= max_faces or n <= 2.0:
+            break
+        n = max(2.0, n * 0.9 * math.sqrt(max_faces / len(F2)))
+    V2 = np.zeros((len(counts), 3))
+    np.add.at(V2, inv, V)
+    V2 /= counts[:, None]
+    C2 = None
+    if C is not None:
+        C2 = np.zeros((len(counts), C.shape[1]))
+        np.add.at(C2, inv, C)
+        C2 /= counts[:, None]
+    used = np.unique(F2)  # drop the cells whose faces all collapsed
+    remap = np.full(len(V2), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    return V2[used], remap[F2], None if C2 is None else C2[used], h
 
 
 def _spin_markers(w) -> list[Visual]:
@@ -315,9 +658,17 @@ class Playback:
 
     def __init__(self, trace: Mapping[str, Any], source: str = "<trace>", *,
                  max_fps: float = MAX_FPS, max_frames: int = MAX_FRAMES,
-                 force_scale: float | None = None, follow: bool = True):
+                 force_scale: float | None = None, follow: bool = True,
+                 packages: Mapping[str, str] | None = None, warn=None):
         self.trace, self.source, self.follow = trace, source, follow
         meta = trace["meta"] if isinstance(trace["meta"], dict) else {}
+        if packages is None and isinstance(meta.get("packages"), dict):
+            packages = meta["packages"]   # a recorder may store the run's package mapping
+        self.warnings: list[str] = []    # the one-line warnings of building the scene
+
+        def _warn(msg):
+            self.warnings.append(msg)
+            (warn or _warn_stderr)(msg)
         self.meta = meta
         self.model = _load_model(meta, source)
         pm = self.model.pin_model
@@ -331,7 +682,8 @@ class Playback:
         self.q = q
         self.sampling = choose_sampling(self.time, max_fps, max_frames)
         try:
-            self.links = link_visuals(self.model.urdf, pm, self.model)
+            self.links = link_visuals(self.model.urdf, pm, self.model, packages=packages,
+                                      warn=_warn)
         except Exception as exc:  # yourdfpy raises many kinds
             why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise TraceError(f"{source}: meta.urdf: {self.model.urdf}: cannot read the visuals: "
