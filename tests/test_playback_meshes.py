@@ -243,7 +243,7 @@ def test_missing_meshes_fall_back_to_collision_shapes_with_one_line_each(mesh_sc
     links = {ln.get("name"): ln for ln in ET.parse(URDF_PATH).getroot().findall("link")}
     # antenna: its collision cylinder, where the URDF puts it, in its visual's (cyan) colour
     geometry, material = vis.objects["/meshcat/rover/antenna/collision_0"]
-    assert geometry.height == pytest.approx(0.2) and geometry.radiusTop == pytest.approx(0.012)
+    assert geometry.height == pytest.approx(0.2) and geometry.radiusTop == pytest.approx(0.02)
     R_cyl = np.eye(4)
     R_cyl[:3, :3] = pin.rpy.rpyToMatrix(np.pi / 2, 0, 0)   # three.js cylinders run along y
     np.testing.assert_allclose(vis.transforms["/meshcat/rover/antenna/collision_0"],

@@ -85,7 +85,7 @@
     <visual><origin xyz="0 0 0.1"/>
       <geometry><mesh filename="package://playback_rover_description/meshes/antenna.stl"/></geometry>
       <material name="cyan"/></visual>
-    <collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.012" length="0.2"/></geometry></collision>
+    <collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.02" length="0.2"/></geometry></collision>
   </link>
   <joint name="antenna_joint" type="fixed">
     <parent link="base_link"/><child link="antenna"/><origin xyz="-0.2 0.1 0.06" rpy="0.2 0 0"/>
