@@ -87,7 +87,7 @@ MAX_FPS = 30.0            # animation frames per second of trace time, at most
 MAX_FRAMES = 1800         # frames in one animation, at most (60 s at 30 fps)
 TERRAIN_MAX_VERTICES = 6000
 PATH_MAX_POINTS = 4000
-MESHES_MAX_FACES = 200_000  # triangles of all mesh visuals together (≈ 24 B each in the page)
+MESHES_MAX_FACES = 100_000  # triangles of all mesh visuals together (≈ 23 B each in the page)
 MESH_MIN_FACES = 200        # a decimated mesh keeps at least this many
 RUT_MAX_SAMPLES = 20000   # trace samples stamped into the rut map, at most
 
@@ -251,10 +251,6 @@ def link_visuals(urdf: str, pm: pin.Model, model: RoverModel | None = None,
         plan.append((link, items))
     budget = MESHES_MAX_FACES if max_faces is None else int(max_faces)
     caps = meshes.face_caps([it for _, items in plan for it in items if it[1] == "mesh"], budget)
-    if caps:
-        total = sum(meshes.n_faces(it[2]) for _, items in plan for it in items if it[1] == "mesh")
-        warn(f"{urdf}: meshes: {total} triangles in all, above playback's limit of {budget}: "
-             f"{len(caps)} mesh file(s) decimated (vertex clustering) to fit")
     out = []
     for link, items in plan:
         visuals = [_visual(it, meshes, caps) for it in items]
@@ -262,6 +258,13 @@ def link_visuals(urdf: str, pm: pin.Model, model: RoverModel | None = None,
             visuals += _spin_markers(wheels[link.name])
         out.append(LinkVisuals(link.name, f"rover/{_safe(link.name)}",
                                pm.getFrameId(link.name, pin.BODY), tuple(visuals)))
+    if caps:
+        before = sum(meshes.n_faces(it[2]) for _, items in plan for it in items if it[1] == "mesh")
+        after = sum(len(v.geometry.faces) for lv in out for v in lv.visuals
+                    if isinstance(v.geometry, MeshGeometry))
+        warn(f"{urdf}: meshes: {before} triangles in all, above playback's limit of {budget}: "
+             f"{len(caps)} mesh file(s) decimated by vertex clustering to {after} triangles "
+             f"(vertices moved by at most {1e3 * math.sqrt(3) * meshes.h_max:.3g} mm)")
     return out
 
 
@@ -460,6 +463,7 @@ class _MeshCache:
         self.urdf, self.packages = urdf, packages
         self._raw: dict = {}
         self._done: dict = {}
+        self.h_max = 0.0   # m, the largest decimation cell
 
     def load(self, uri: str, scale):
         """A key for :meth:`arrays`, or why the mesh cannot be drawn (a short phrase)."""
@@ -491,13 +495,15 @@ class _MeshCache:
         if total <= budget:
             return {}
         f = budget / total
-        return {k: max(MESH_MIN_FACES, int(self.n_faces(k) * f)) for k in uses}
+        caps = {k: max(MESH_MIN_FACES, int(self.n_faces(k) * f)) for k in uses}
+        return {k: c for k, c in caps.items() if self.n_faces(k) > c}
 
     def arrays(self, key, cap):
         if (key, cap) not in self._done:
             V, F, C = self._raw[key]
             if cap is not None and len(F) > cap:
-                V, F, C, _ = decimate(V, F, cap, C)
+                V, F, C, h = decimate(V, F, cap, C)
+                self.h_max = max(self.h_max, h)
             self._done[key, cap] = V, F, C
         return self._done[key, cap]
 
@@ -573,12 +579,16 @@ def decimate(V: np.ndarray, F: np.ndarray, max_faces: int, C: np.ndarray | None 
     n = max(2.0, math.sqrt(max_faces / 2.0))   # cells along the longest side; faces ~ 2 n²
     while True:
         h = ext / n
-        key = np.floor((V - lo) / h).astype(np.int64)
-        _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        ijk = np.floor((V - lo) / h).astype(np.int64)
+        dims = ijk.max(axis=0) + 1
+        key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]   # one integer per cell
+        _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
         inv = inv.ravel()
         F2 = inv[F]
         F2 = F2[(F2[:, 0] != F2[:, 1]) & (F2[:, 1] != F2[:, 2]) & (F2[:, 0] != F2[:, 2])]
-        _, first = np.unique(np.sort(F2, axis=1), axis=0, return_index=True)
+        Fs = np.sort(F2, axis=1)
+        m = len(counts)
+        _, first = np.unique((Fs[:, 0] * m + Fs[:, 1]) * m + Fs[:, 2], return_index=True)
         F2 = F2[np.sort(first)]
         if len(F2) <= max_faces or n <= 2.0:
             break
@@ -659,7 +669,8 @@ class Playback:
     def __init__(self, trace: Mapping[str, Any], source: str = "<trace>", *,
                  max_fps: float = MAX_FPS, max_frames: int = MAX_FRAMES,
                  force_scale: float | None = None, follow: bool = True,
-                 packages: Mapping[str, str] | None = None, warn=None):
+                 packages: Mapping[str, str] | None = None, warn=None,
+                 max_faces: int | None = None):
         self.trace, self.source, self.follow = trace, source, follow
         meta = trace["meta"] if isinstance(trace["meta"], dict) else {}
         if packages is None and isinstance(meta.get("packages"), dict):
@@ -683,7 +694,7 @@ class Playback:
         self.sampling = choose_sampling(self.time, max_fps, max_frames)
         try:
             self.links = link_visuals(self.model.urdf, pm, self.model, packages=packages,
-                                      warn=_warn)
+                                      warn=_warn, max_faces=max_faces)
         except Exception as exc:  # yourdfpy raises many kinds
             why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise TraceError(f"{source}: meta.urdf: {self.model.urdf}: cannot read the visuals: "

@@ -104,3 +104,19 @@ def test_mesh_rover_page_shows_the_body(tmp_path):
         assert counts["wheels"][c] <= TOL["stray"], (c, counts)
     # the scene holds more meshes with the body than without it
     assert shots["full"]["state"]["meshes"] > shots["wheels"]["state"]["meshes"]
+
+
+@pytest.mark.browser
+@needs_chromium
+@pytest.mark.timeout(120)
+def test_live_page_shows_the_mesh_body(tmp_path):
+    """The same meshes reach the live viewer through meshcat's server (its websocket)."""
+    trace = mesh_rover_trace(tmp_path / "mesh_rover.npz", duration=0.6)
+    with playback.LivePlayer(trace, warn=lambda m: None) as player:
+        res = browse(player.url, tmp_path / "live.png", run_s=2.0, probe=probe())
+    assert res["errors"] == []
+    n_objects = sum(len(lv.visuals) for lv in player.playback.links)
+    assert res["state"]["meshes"] >= n_objects + 1   # + terrain
+    img = res["image"]
+    green = hue_pixels(img, [0.15, 0.70, 0.20], np.ones(img.shape[:2], bool))
+    assert green >= TOL["colour_region"], green

@@ -365,3 +365,23 @@ def test_export_embeds_the_meshes_in_one_offline_page(mesh_trace, tmp_path):
     V = np.frombuffer(pos.data, dtype=np.float32).reshape(-1, 3)
     np.testing.assert_allclose(np.ptp(V, axis=0), [0.5, 0.3, 0.2], atol=1e-6)
     assert chassis["data"]["index"]["type"] == "Uint16Array"
+
+
+def test_page_size_with_a_heavy_mesh_stays_within_the_budget(mesh_trace, tmp_path):
+    """An 81920-triangle chassis under a 20000-triangle budget: the page grows by less than
+    30 bytes per kept triangle (positions float32, a Uint16 index, base64) over the light one."""
+    big = tmp_path / "big_body.stl"
+    trimesh.creation.icosphere(subdivisions=6, radius=0.2).export(str(big))
+    urdf = _variant(tmp_path, lambda t: t.replace(
+        "package://playback_rover_description/meshes/chassis.stl", str(big)))
+    tr = read_trace(mesh_trace)
+    heavy = tmp_path / "heavy.npz"
+    write_trace(str(heavy), {k: v for k, v in tr.items() if k != "meta"},
+                dict(tr["meta"], urdf=urdf))
+    quiet = dict(warn=lambda m: None, max_faces=20_000)
+    light = playback.export_html(mesh_trace, tmp_path / "light.html", **quiet)
+    warnings = []
+    info = playback.export_html(heavy, tmp_path / "heavy.html", warn=warnings.append,
+                                max_faces=20_000)
+    assert any("decimated" in w for w in warnings)
+    assert info.size_bytes - light.size_bytes < 30 * 20_000, (info, light)
