@@ -9,9 +9,29 @@ The scene (paths under meshcat's ``/meshcat`` root)
 
 - ``rover/<link>``: one node per URDF link, placed at the link's Pinocchio BODY frame
   (``model.getFrameId(link, pin.BODY)``), animated; its children ``visual_<k>`` hold the URDF
-  visuals (box, cylinder, sphere, with their origins and colours) at their static visual origin,
-  so that a visual's world placement is ``oMf[link] · origin``.  Wheels get two thin bars across
-  the hub (``spin_marker_0/1``, not in the URDF) so that their spin can be seen.
+  visuals (box, cylinder, sphere and meshes, with their origins and colours) at their static
+  visual origin, so that a visual's world placement is ``oMf[link] · origin`` (a mesh's vertices
+  are in the mesh frame, times its ``scale``).  Wheels get two thin bars across the hub
+  (``spin_marker_0/1``, not in the URDF) so that their spin can be seen.
+
+Meshes.  A ``<mesh filename>`` is found by :func:`resolve_uri` (``package://`` through the URDF's
+ancestor directories and an explicit ``packages`` mapping, ``file://``, relative paths) and read
+by trimesh (STL, OBJ with its .mtl, DAE through pycollada; a DAE's ``<unit meter>`` is applied,
+its ``up_axis`` ignored: both as rviz does; trimesh and coal ignore both).  It is sent as a triangle
+``BufferGeometry`` (:class:`MeshGeometry`: float32 positions, a Uint16 index when it fits) with a
+flat-shaded Phong material, so no normals travel: about 16 bytes per triangle in the page.
+Colour, as rviz does it: the file's own (one colour per part: its material's or its mean face
+colour), else the URDF material of the visual, else grey.  A mesh that does not resolve or cannot be read is replaced by the link's collision
+shapes (``collision_<k>``: primitives and meshes that resolve, in the visual's colour); a link
+with none of those by the box of uniform density with its mass and principal moments
+(``inertia_box``: I₁ = m (b² + c²)/12 and cyclic, so a² = 6 (I₂ + I₃ − I₁)/m, half
+transparent); a link with no visual and no collision at all stays empty as before.  Each
+substitution is one warning line (``warn``, default stderr), kept in ``Playback.warnings``.
+Size: all meshes together keep at most ``MESHES_MAX_FACES`` (100 000) triangles; above that
+every file is decimated by the same factor with vertex clustering (Rossignac & Borrel 1993,
+"Multi-resolution 3D approximations for rendering complex scenes": vertices in one cell of a
+cubic grid merge into their mean, collapsed faces go, every vertex moves at most √3·h for
+cell size h), with one warning line saying how much.
 - ``terrain``: a triangle mesh of the surface (channels ``terrain_x/y/z`` if present, else the
   plane the wheels stood on, around the driven area), vertex-coloured by rut depth: for every
   grid point the largest sinkage of any wheel whose contact point passed within half a wheel width
@@ -50,7 +70,9 @@ in-process :class:`StaticVisualizer`, or a test's recording fake):
   process (no server, no ports), with the animation after the objects, floats packed as single
   precision and animation tracks as typed arrays.  The page loads nothing from the network.
   Size: meshcat's viewer script 0.85 MB, the terrain ≤ 6000 vertices (≈ 0.4 MB), about 1.6 kB
-  per frame for a six-wheel rover, so a 60 s rocker-bogie run (1800 frames) is ≈ 3.7–3.9 MB.
+  per frame for a six-wheel rover, so a 60 s rocker-bogie run (1800 frames) is ≈ 3.7–3.9 MB;
+  meshes add ≈ 16 B per triangle (23 B above 65 535 vertices in one mesh), ≤ 1.6–2.3 MB at
+  the triangle budget.  The meshes are in the page (no file or URL of a mesh is referenced).
 
 Bad input (missing file, not a trace, newer schema, a trace whose URDF is gone or does not fit
 ``q``) raises :class:`~rover_sim.trace.TraceError`, one line naming the trace file.
@@ -347,12 +369,13 @@ def _visual(item, meshes, caps) -> Visual:
         return Visual(payload, mg.MeshLambertMaterial(color=_hex(rgba), opacity=float(rgba[3])),
                       T, name)
     V, F, C = meshes.arrays(payload, caps.get(payload))
-    if rgba is None and C is not None and float(np.ptp(C, axis=0).max()) < 1e-6:
-        rgba, C = tuple(C[0].tolist()), None   # one colour in the file: a plain material
-    if rgba is not None or C is None:  # the URDF's colour wins over the file's own
-        rgba = rgba or DEFAULT_COLOR
+    rgba = rgba or DEFAULT_COLOR
+    if C is not None:  # the file's own colours win; its uncoloured parts take the URDF's
+        C = np.where(np.isnan(C), np.asarray(rgba, float), C)
+        if float(np.ptp(C, axis=0).max()) < 1e-6:
+            rgba, C = tuple(C[0].tolist()), None   # one colour: a plain material
+    if C is None:
         mat = mg.MeshPhongMaterial(color=_hex(rgba), opacity=float(rgba[3]), flatShading=True)
-        C = None
     else:
         mat = mg.MeshPhongMaterial(color=0xFFFFFF, vertexColors=True, flatShading=True,
                                    opacity=float(np.min(C[:, 3])))
@@ -509,7 +532,8 @@ class _MeshCache:
 
 
 def _read_mesh(path: str, scale: np.ndarray):
-    """Vertices (V, 3) m, faces (M, 3), vertex RGBA (V, 4) in [0, 1] or None.
+    """Vertices (V, 3) m, faces (M, 3), vertex RGBA (V, 4) in [0, 1] (NaN for the parts
+    without a colour of their own) or None if no part has one.
 
     trimesh reads STL, OBJ (with its .mtl), DAE (pycollada) and the formats it knows; a
     COLLADA ``<unit meter="u"/>`` scales the file by u, as rviz and Gazebo do (trimesh and
@@ -528,7 +552,7 @@ def _read_mesh(path: str, scale: np.ndarray):
         Fs.append(np.asarray(g.faces, np.int64) + n)
         rgba = _part_colour(g)
         coloured |= rgba is not None
-        Cs.append(np.tile(rgba if rgba is not None else DEFAULT_COLOR, (len(g.vertices), 1)))
+        Cs.append(np.tile(rgba if rgba is not None else (np.nan,) * 4, (len(g.vertices), 1)))
         n += len(g.vertices)
     V = np.concatenate(Vs) * (unit * scale)
     if np.prod(scale) < 0:  # a mirroring scale turns the faces inside out: keep them outward

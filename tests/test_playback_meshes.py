@@ -231,6 +231,24 @@ def test_mesh_colours_from_the_urdf_or_the_file(mesh_scene):
     assert mat("base_link").properties.get("flatShading") is True
 
 
+def test_a_mesh_files_own_colour_wins_over_the_urdf_material(tmp_path):
+    """As rviz: the DAE's magenta stays under a URDF material; uncoloured STL parts take it."""
+    urdf = _variant(tmp_path, lambda t: t.replace(
+        "meshes/mast.dae\"/></geometry></visual>",
+        "meshes/mast.dae\"/></geometry><material name=\"green\"/></visual>"))
+    assert 'mast.dae"/></geometry><material name="green"/>' in open(urdf).read()
+    m = load_rover(urdf)
+    links = {lv.name: lv for lv in playback.link_visuals(
+        urdf, m.pin_model, m, packages={"playback_rover_description": str(PKG_DIR)},
+        warn=lambda w: None)}
+    mast = links["mast"].visuals[0]
+    np.testing.assert_allclose(rgb_of(mast.material.color), [0.84, 0.094, 0.80],
+                               atol=TOL["colour"])
+    chassis = links["base_link"].visuals[0]
+    np.testing.assert_allclose(rgb_of(chassis.material.color), [0.15, 0.70, 0.20],
+                               atol=TOL["colour"])
+
+
 def test_missing_meshes_fall_back_to_collision_shapes_with_one_line_each(mesh_scene, capsys,
                                                                          mesh_trace):
     vis, pb, warnings = mesh_scene
@@ -385,3 +403,24 @@ def test_page_size_with_a_heavy_mesh_stays_within_the_budget(mesh_trace, tmp_pat
                                 max_faces=20_000)
     assert any("decimated" in w for w in warnings)
     assert info.size_bytes - light.size_bytes < 30 * 20_000, (info, light)
+
+
+def test_a_mesh_with_parts_of_several_colours_gets_vertex_colours(tmp_path):
+    parts = [trimesh.creation.box((0.1, 0.1, 0.1)), trimesh.creation.box((0.1, 0.1, 0.1))]
+    parts[1].apply_translation((0.2, 0, 0))
+    text = trimesh.exchange.dae.export_collada(parts).decode("utf-8")
+    colours = iter(["1.0 0.0 0.0 1.0", "0.0 0.0 1.0 1.0"])
+    text = re.sub(r"(<diffuse>\s*<color>)[^<]*(</color>)",
+                  lambda m: m.group(1) + next(colours) + m.group(2), text)
+    dae = tmp_path / "two_parts.dae"
+    dae.write_text(text, encoding="utf-8")
+    urdf = _variant(tmp_path, lambda t: t.replace(
+        "package://playback_rover_description/meshes/chassis.stl", str(dae)))
+    m = load_rover(urdf)
+    links = {lv.name: lv for lv in playback.link_visuals(urdf, m.pin_model, m,
+                                                          warn=lambda w: None)}
+    v = links["base_link"].visuals[0]
+    assert v.material.vertexColors and v.geometry.color is not None
+    left = v.geometry.vertices[:, 0] < 0.1
+    np.testing.assert_allclose(v.geometry.color[left], np.tile([1.0, 0, 0], (left.sum(), 1)))
+    np.testing.assert_allclose(v.geometry.color[~left], np.tile([0, 0, 1.0], ((~left).sum(), 1)))
