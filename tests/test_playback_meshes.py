@@ -424,3 +424,18 @@ def test_a_mesh_with_parts_of_several_colours_gets_vertex_colours(tmp_path):
     left = v.geometry.vertices[:, 0] < 0.1
     np.testing.assert_allclose(v.geometry.color[left], np.tile([1.0, 0, 0], (left.sum(), 1)))
     np.testing.assert_allclose(v.geometry.color[~left], np.tile([0, 0, 1.0], ((~left).sum(), 1)))
+
+
+def test_an_unreadable_mesh_file_falls_back_too(tmp_path):
+    bad = tmp_path / "broken.stl"
+    bad.write_bytes(b"solid nothing\nthis is not an STL\n")
+    urdf = _variant(tmp_path, lambda t: t.replace(
+        "package://playback_rover_description/meshes/chassis.stl", str(bad)))
+    m = load_rover(urdf)
+    warnings = []
+    links = {lv.name: lv for lv in playback.link_visuals(urdf, m.pin_model, m,
+                                                          warn=warnings.append)}
+    (w,) = [w for w in warnings if "'base_link'" in w]
+    assert "cannot be read" in w and "\n" not in w
+    (v,) = links["base_link"].visuals
+    assert v.name == "collision_0" and list(v.geometry.lengths) == pytest.approx([0.5, 0.3, 0.12])
