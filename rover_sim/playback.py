@@ -21,7 +21,8 @@ its ``up_axis`` ignored: both as rviz does; trimesh and coal ignore both).  It i
 ``BufferGeometry`` (:class:`MeshGeometry`: float32 positions, a Uint16 index when it fits) with a
 flat-shaded Phong material, so no normals travel: about 16 bytes per triangle in the page.
 Colour, as rviz does it: the file's own (one colour per part: its material's or its mean face
-colour), else the URDF material of the visual, else grey.  A mesh that does not resolve or cannot be read is replaced by the link's collision
+colour), else the URDF material of the visual, else grey.  A URDF with no visual at all is drawn from its collision shapes (one warning).  A
+mesh that does not resolve or cannot be read is replaced by the link's collision
 shapes (``collision_<k>``: primitives and meshes that resolve, in the visual's colour); a link
 with none of those by the box of uniform density with its mass and principal moments
 (``inertia_box``: I₁ = m (b² + c²)/12 and cyclic, so a² = 6 (I₂ + I₃ − I₁)/m, half
@@ -256,20 +257,25 @@ def link_visuals(urdf: str, pm: pin.Model, model: RoverModel | None = None,
     colours = {m.name: m.color.rgba for m in robot.materials if m.color is not None}
     wheels = {w.name: w for w in model.wheels} if model is not None else {}
     meshes = _MeshCache(urdf, packages)
+    # a URDF without any visual (a collision-only model) is drawn from its collision shapes
+    shown = "visual" if any(link.visuals for link in robot.links) else "collision"
+    if shown == "collision" and any(link.collisions for link in robot.links):
+        warn(f"{urdf}: no link has a visual: drawing the collision shapes")
     plan = []   # per link: [(name, kind, payload, origin, rgba)], kind "prim" | "mesh"
     for link in robot.links:
         if not pm.existFrame(link.name, pin.BODY):
             continue
         items, failed = [], []
-        for k, v in enumerate(link.visuals):
-            rgba = _rgba(v.material, colours)
-            item = _geometry_item(f"visual_{k}", v.geometry, v.origin, rgba, meshes)
+        for k, v in enumerate(link.visuals if shown == "visual" else link.collisions):
+            rgba = _rgba(getattr(v, "material", None), colours)
+            item = _geometry_item(f"{shown}_{k}", v.geometry, v.origin, rgba, meshes)
             if isinstance(item, str):
                 failed.append((k, v.geometry.mesh.filename, item, rgba))
             elif item is not None:
                 items.append(item)
         if failed:
-            items += _fallback_items(link, failed, meshes, urdf, warn)
+            items += _fallback_items(link, failed, meshes, urdf, warn,
+                                     collisions=shown == "visual", element=shown)
         plan.append((link, items))
     budget = MESHES_MAX_FACES if max_faces is None else int(max_faces)
     caps = meshes.face_caps([it for _, items in plan for it in items if it[1] == "mesh"], budget)
@@ -322,12 +328,13 @@ def _geometry_item(name, g, origin, rgba, meshes):
     return None
 
 
-def _fallback_items(link, failed, meshes, urdf, warn):
-    """What replaces a link's unreadable mesh visuals: its collision shapes, else the box with
-    its mass and principal moments, else nothing (spin bars and arrows stay)."""
+def _fallback_items(link, failed, meshes, urdf, warn, collisions=True, element="visual"):
+    """What replaces a link's unreadable mesh visuals: its collision shapes (``collisions``),
+    else the box with its mass and principal moments, else nothing (spin bars and arrows
+    stay)."""
     rgba = next((f[3] for f in failed if f[3] is not None), None)
     items = []
-    for k, c in enumerate(link.collisions):
+    for k, c in enumerate(link.collisions if collisions else ()):
         item = _geometry_item(f"collision_{k}", c.geometry, c.origin, rgba, meshes)
         if item is not None and not isinstance(item, str):
             items.append(item)
@@ -340,7 +347,7 @@ def _fallback_items(link, failed, meshes, urdf, warn):
                           (rgba or DEFAULT_COLOR)[:3] + (0.6,)))
             what = "its equivalent-inertia box"
     for k, uri, why, _ in failed:
-        warn(f"{urdf}: link '{link.name}' visual {k}: mesh '{uri}' {why}; drawing "
+        warn(f"{urdf}: link '{link.name}' {element} {k}: mesh '{uri}' {why}; drawing "
              f"{what or 'nothing for it (no collision shape or inertia)'} instead")
     return items
 

@@ -439,3 +439,19 @@ def test_an_unreadable_mesh_file_falls_back_too(tmp_path):
     assert "cannot be read" in w and "\n" not in w
     (v,) = links["base_link"].visuals
     assert v.name == "collision_0" and list(v.geometry.lengths) == pytest.approx([0.5, 0.3, 0.12])
+
+
+def test_a_urdf_without_visuals_is_drawn_from_its_collisions(tmp_path):
+    urdf = _variant(tmp_path, lambda t: re.sub(r"<visual>.*?</visual>", "", t, flags=re.S))
+    assert "<visual>" not in open(urdf).read()
+    m = load_rover(urdf)
+    warnings = []
+    links = {lv.name: lv for lv in playback.link_visuals(
+        urdf, m.pin_model, m, packages={"playback_rover_description": str(PKG_DIR)},
+        warn=warnings.append)}
+    assert [w for w in warnings if "no link has a visual" in w]
+    assert [v.name for v in links["base_link"].visuals] == ["collision_0"]
+    assert isinstance(links["bumper"].visuals[0].geometry, playback.MeshGeometry)
+    for w in WHEELS:
+        assert [v.name for v in links[w].visuals] == ["collision_0", "spin_marker_0",
+                                                      "spin_marker_1"]
