@@ -69,6 +69,10 @@ PROBE = """(function () {
 })()"""
 
 
+# the live page has its scene once the animation (sent after every object) is in
+LIVE_READY = "(typeof viewer !== 'undefined' && viewer.animator.actions.length > 0)"
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -149,7 +153,7 @@ class _DevTools:
                 if e["method"] == "Network.requestWillBeSent"]
 
 
-async def _browse(url, png_path, run_s, probe):
+async def _browse(url, png_path, run_s, probe, ready=None, ready_timeout=60.0):
     from tornado.websocket import websocket_connect
 
     port = _free_port()
@@ -185,6 +189,14 @@ async def _browse(url, png_path, run_s, probe):
                 await dt.send("Page.navigate", url=url)
                 await dt.wait_for("Page.loadEventFired")
                 await dt.pump(run_s)
+                # a live page gets its scene over the websocket: on a loaded machine it can take
+                # longer than run_s, so wait (bounded) until the page says it is ready
+                deadline = time.monotonic() + ready_timeout
+                while ready and time.monotonic() < deadline:
+                    res = await dt.send("Runtime.evaluate", expression=ready, returnByValue=True)
+                    if res.get("result", {}).get("value") is True:
+                        break
+                    await dt.pump(0.25)
                 state = None
                 if probe:
                     res = await dt.send("Runtime.evaluate", expression=probe, returnByValue=True)
@@ -230,10 +242,10 @@ def check_frame(state, pb, f):
     np.testing.assert_allclose(a["head"], [head] * 3, rtol=1e-5)
 
 
-def browse(url, png_path, run_s=2.5, probe=PROBE):
+def browse(url, png_path, run_s=2.5, probe=PROBE, ready=None):
     """Open ``url`` in headless Chromium, let it run ``run_s`` s (real time), read the probe,
     take a screenshot; returns state, JavaScript errors and every request the page made."""
-    out = asyncio.run(_browse(url, str(png_path), run_s, probe))
+    out = asyncio.run(_browse(url, str(png_path), run_s, probe, ready))
     import matplotlib.image as mpimg
     out["image"] = mpimg.imread(str(png_path))[..., :3]
     return out
@@ -391,7 +403,7 @@ def test_live_page_renders_in_chromium(run, tmp_path):
         pb = player.playback
         f = pb.sampling.n_frames // 2
         probe = seek_probe(pb.sampling.frames[f] / pb.sampling.fps, pb.wheel_names[0])
-        res = browse(player.url, ARTIFACTS / "playback_live.png", probe=probe)
+        res = browse(player.url, ARTIFACTS / "playback_live.png", probe=probe, ready=LIVE_READY)
     assert res["errors"] == []
     assert res["state"]["actions"] == len(pb.links) + 3 * len(pb.wheel_names) + 1
     check_frame(res["state"], pb, f)

@@ -19,7 +19,7 @@ from rover_sim import playback
 from rover_sim.trace import read_trace
 
 from .conftest import ARTIFACTS
-from .test_browser import PROBE, browse, needs_chromium
+from .test_browser import LIVE_READY, PROBE, browse, needs_chromium
 from .test_playback_meshes import WHEELS, mesh_rover_trace
 
 TOL = {
@@ -113,7 +113,7 @@ def test_live_page_shows_the_mesh_body(tmp_path):
     """The same meshes reach the live viewer through meshcat's server (its websocket)."""
     trace = mesh_rover_trace(tmp_path / "mesh_rover.npz", duration=0.6)
     with playback.LivePlayer(trace, warn=lambda m: None) as player:
-        res = browse(player.url, tmp_path / "live.png", run_s=2.0, probe=probe())
+        res = browse(player.url, tmp_path / "live.png", run_s=2.0, probe=probe(), ready=LIVE_READY)
     assert res["errors"] == []
     n_objects = sum(len(lv.visuals) for lv in player.playback.links)
     assert res["state"]["meshes"] >= n_objects + 1   # + terrain

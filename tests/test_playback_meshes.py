@@ -169,6 +169,26 @@ def test_fixture_package_resolves_from_the_urdf_ancestors():
         assert not (MESHES / f).exists()   # the fallbacks below depend on it
 
 
+def test_the_committed_fixture_is_what_its_script_writes(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_fixture", FIXTURE / "make_fixture.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.main(str(tmp_path / "pkg"))
+    made = sorted(p.relative_to(tmp_path / "pkg") for p in (tmp_path / "pkg").rglob("*")
+                  if p.is_file())
+    assert made == sorted(p.relative_to(PKG_DIR) for p in PKG_DIR.rglob("*") if p.is_file())
+    for rel in made:
+        a, b = tmp_path / "pkg" / rel, PKG_DIR / rel
+        if rel.suffix in (".stl", ".obj", ".dae"):   # the same geometry (bytes vary by trimesh)
+            ma, mb = (trimesh.load(str(x), force="mesh") for x in (a, b))
+            np.testing.assert_array_equal(ma.vertices, mb.vertices, err_msg=str(rel))
+            np.testing.assert_array_equal(ma.faces, mb.faces, err_msg=str(rel))
+        else:
+            assert a.read_bytes() == b.read_bytes(), rel
+
+
 # ------------------------------------------------------------------------------ the scene
 def test_mesh_visuals_are_mesh_objects_with_the_files_vertices(mesh_scene, tmp_path):
     vis, pb, _ = mesh_scene
