@@ -21,10 +21,11 @@ its ``up_axis`` ignored: both as rviz does; trimesh and coal ignore both).  It i
 ``BufferGeometry`` (:class:`MeshGeometry`: float32 positions, a Uint16 index when it fits) with a
 flat-shaded Phong material, so no normals travel: about 16 bytes per triangle in the page.
 Colour, as rviz does it: the file's own (one colour per part: its material's or its mean face
-colour), else the URDF material of the visual, else grey.  A URDF with no visual at all is drawn from its collision shapes (one warning).  A
-mesh that does not resolve or cannot be read is replaced by the link's collision
-shapes (``collision_<k>``: primitives and meshes that resolve, in the visual's colour); a link
-with none of those by the box of uniform density with its mass and principal moments
+colour), else the URDF material of the visual, else grey.  A URDF with no visual at all is
+drawn from its collision shapes (one warning).  A mesh that does not resolve or cannot be read
+is replaced by the link's collision shapes (``collision_<k>``: primitives and meshes that
+resolve, in the visual's colour); a link with none of those by the box of uniform density with
+its mass and principal moments
 (``inertia_box``: I₁ = m (b² + c²)/12 and cyclic, so a² = 6 (I₂ + I₃ − I₁)/m, half
 transparent); a link with no visual and no collision at all stays empty as before.  Each
 substitution is one warning line (``warn``, default stderr), kept in ``Playback.warnings``.
@@ -110,7 +111,7 @@ MAX_FPS = 30.0            # animation frames per second of trace time, at most
 MAX_FRAMES = 1800         # frames in one animation, at most (60 s at 30 fps)
 TERRAIN_MAX_VERTICES = 6000
 PATH_MAX_POINTS = 4000
-MESHES_MAX_FACES = 100_000  # triangles of all mesh visuals together (≈ 23 B each in the page)
+MESHES_MAX_FACES = 100_000  # triangles of all mesh visuals together (16–23 B each in the page)
 MESH_MIN_FACES = 200        # a decimated mesh keeps at least this many
 RUT_MAX_SAMPLES = 20000   # trace samples stamped into the rut map, at most
 
@@ -354,7 +355,8 @@ def _fallback_items(link, failed, meshes, urdf, warn, collisions=True, element="
 
 def _inertia_box(inertial):
     """Side lengths (m) and pose of the uniform box with the link's mass and principal
-    moments: I_1 = m (b² + c²)/12 and cyclic, so a² = 6 (I_2 + I_3 − I_1)/m; None if massless."""
+    moments: I_1 = m (b² + c²)/12 and cyclic, so a² = 6 (I_2 + I_3 − I_1)/m; None if
+    massless."""
     if inertial is None or inertial.mass is None or not inertial.mass > 0:
         return None
     m = float(inertial.mass)

@@ -75,7 +75,8 @@ def test_mesh_rover_page_shows_the_body(tmp_path):
         html = page(pb, tmp_path / f"{name}.html", keep)
         res = browse(html.as_uri(), tmp_path / f"{name}.png", run_s=1.0, probe=probe())
         assert res["errors"] == [], (name, res["errors"])
-        assert [u for u in res["requests"] if u != html.as_uri() and not u.startswith("data:")] == []
+        assert [u for u in res["requests"]
+                if u != html.as_uri() and not u.startswith("data:")] == []
         assert res["state"]["webgl"] is True
         shots[name] = res
     ARTIFACTS.mkdir(parents=True, exist_ok=True)

@@ -17,7 +17,6 @@ from __future__ import annotations
 import os
 import pathlib
 import re
-import shutil
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -141,7 +140,8 @@ def test_resolve_uri_package_file_and_relative_paths(tmp_path):
 
     r = playback.resolve_uri
     assert r("package://my_robot_description/meshes/body.stl", urdf) == str(body)
-    assert r("package://other_pkg/meshes/arm%20part.dae", urdf) == str(other / "meshes" / "arm part.dae")
+    assert (r("package://other_pkg/meshes/arm%20part.dae", urdf)
+            == str(other / "meshes" / "arm part.dae"))
     # the explicit mapping comes first
     assert r("package://my_robot_description/meshes/body.stl", urdf,
              {"my_robot_description": str(mapped)}) == str(mapped / "meshes" / "body.stl")
