@@ -13,6 +13,11 @@ A :class:`JointCommand` drives joints with a :class:`Schedule` (a value over tim
 
 Each URDF ``<mimic>`` pair is a row ``v_j − m v_k = −α φ/h`` with ``φ = q_j − m q_k − offset``.
 
+Wheel commands are in the rover's forward sense: a wheel joint whose positive spin rolls backwards
+(a mirrored axle, ``Wheel.sign = −1``, :mod:`rover_sim.model`) gets every command negated
+(``ω* → σ ω*``, ``τ* → σ τ*``, ``θ* → σ θ*``), here and nowhere else: such joints read a
+negated copy of their command's value, so the kernel is the same for every rover.
+
 :class:`Actuation` compiles the commands once into the constant tables of :func:`actuate`, the
 kernel every step calls: per step only the schedule values are evaluated in Python, and not even
 those once every schedule is past its last knot.
@@ -124,7 +129,9 @@ class Actuation:
         self.commands = tuple(commands)
         pm = model.pin_model
         continuous = {pm.names[j] for j in range(1, pm.njoints) if pm.joints[j].nq == 2}
+        sign = {w.joint: getattr(w, "sign", 1.0) for w in model.wheels}
         rows, names, ops, vals = [], [], [], []
+        negated: list[int] = []  # commands that have a negated copy, slot len(commands) + i
 
         def new_row(iv_a, iv_b=None, m=0.0):
             row = np.zeros(model.nv)
@@ -148,7 +155,12 @@ class Actuation:
                 if cmd.kind in ("velocity", "hold"):
                     k = new_row(iv)
                     names.append(f"{cmd.kind}:{j}")
-                ops.append([_OP[cmd.kind], iv, iq, 0, k, c, int(j in continuous)])
+                slot = c
+                if sign.get(j, 1.0) < 0.0:
+                    if c not in negated:
+                        negated.append(c)
+                    slot = len(self.commands) + negated.index(c)
+                ops.append([_OP[cmd.kind], iv, iq, 0, k, slot, int(j in continuous)])
                 vals.append([cmd.gain, cmd.limit, 0.0, 0.0])
         self.A_J = np.array(rows, dtype=float).reshape(-1, model.nv)
         self.row_names = tuple(names)
@@ -158,8 +170,10 @@ class Actuation:
         self._late = tuple(cmd.kind != "torque" for cmd in self.commands)
         self._hold = tuple(cmd.kind == "hold" for cmd in self.commands)
         self.t_const = max((cmd.value.times[-1] for cmd in self.commands), default=-math.inf)
-        self._val_end = np.array([float(cmd.value.values[-1]) for cmd in self.commands])
-        self._zero = np.zeros(len(self.commands))
+        self._negated = np.array(negated, dtype=np.int64)
+        self._val_end = self._with_negated(np.array([float(cmd.value.values[-1])
+                                                      for cmd in self.commands]))
+        self._zero = np.zeros(len(self.commands) + len(negated))
         for a in (self.A_J, self.ops, self.vals):  # (cmd values stay writeable: one kernel type)
             a.flags.writeable = False
 
@@ -176,4 +190,8 @@ class Actuation:
                         for cmd, late in zip(self.commands, self._late)])
         rate = np.array([cmd.value.rate(t) if hold else 0.0
                          for cmd, hold in zip(self.commands, self._hold)])
-        return val, rate
+        return self._with_negated(val), self._with_negated(rate)
+
+    def _with_negated(self, x: np.ndarray) -> np.ndarray:
+        """The command values followed by the negated copies mirrored wheels read."""
+        return np.concatenate([x, -x[self._negated]]) if len(self._negated) else x

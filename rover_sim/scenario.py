@@ -151,10 +151,19 @@ class ModelSpec:
     urdf: str = key(doc="rover URDF, relative to the scenario file", kind="path")
     floating: bool | None = key(None, "free-flyer base; default: fixed iff the URDF root link is "
                                 "'world' or 'frame'", kind=bool)
-    wheels: tuple[str, ...] | None = key(None, "wheel links; default: discovered (continuous joint, "
-                                         "collision cylinder along its axis)", kind="str_list")
+    wheels: tuple[Any, ...] | None = key(None, "wheel links (names, or tables {link, radius [m], "
+                                         "width [m]}); default: discovered (continuous joint, "
+                                         "collision cylinder or mesh round about its axis)",
+                                         kind="wheel_list")
     wheel_radius: float | None = key(None, "override every wheel's radius", "m", lo=0.0, lo_open=True)
     wheel_width: float | None = key(None, "override every wheel's width", "m", lo=0.0, lo_open=True)
+    forward: str | None = key(None, "the rover's forward direction in the base frame; default: "
+                              "from the axles, towards +x (REP 103)", kind=str,
+                              choices=("+x", "-x", "+y", "-y", "x", "y"))
+    xacro_args: Mapping[str, str] = key({}, "xacro arguments $(arg NAME) of a .xacro model",
+                                        kind="str_table")
+    packages: Mapping[str, str] = key({}, "ROS package directories for package:// and $(find), "
+                                      "relative to this file", kind="path_table")
 
 
 TERRAIN_KINDS = ("flat", "slope", "rough", "heightmap")
@@ -409,6 +418,38 @@ def _value(where: str, v: Any, m: Mapping[str, Any], base_dir: str, err) -> Any:
         if not isinstance(v, dict):
             raise err(where, f"must be a table, got {_type_name(v)} {v!r}")
         return dict(v)
+    if kind == "wheel_list":
+        if not isinstance(v, list) or not v:
+            raise err(where, f"must be a non-empty array of strings (link names) or of tables "
+                            f"{{link, radius, width}}, got {v!r}")
+        out = []
+        for i, x in enumerate(v):
+            if isinstance(x, str) and x:
+                out.append(x)
+                continue
+            if not isinstance(x, dict) or not isinstance(x.get("link"), str) or not x["link"]:
+                raise err(f"{where}[{i}]", f"must be a link name or a table with link, radius, "
+                                           f"width, got {x!r}")
+            for k in x:
+                if k not in ("link", "radius", "width"):
+                    raise err(f"{where}[{i}].{k}", "unknown key (known: link, radius, width)")
+            for k in ("radius", "width"):
+                if k in x:
+                    if not _is_number(x[k]) or not math.isfinite(x[k]) or not x[k] > 0:
+                        raise err(f"{where}[{i}].{k}", f"must be a number > 0 (m), got {x[k]!r}")
+            out.append({"link": x["link"], **{k: float(x[k]) for k in ("radius", "width") if k in x}})
+        return tuple(out)
+    if kind in ("str_table", "path_table"):
+        if not isinstance(v, dict):
+            raise err(where, f"must be a table of strings, got {_type_name(v)} {v!r}")
+        for k, x in v.items():
+            if kind == "str_table" and isinstance(x, (int, float, bool)):
+                x = str(x).lower() if isinstance(x, bool) else str(x)
+            if not isinstance(x, str):
+                raise err(f"{where}.{k}", f"must be a string, got {_type_name(x)} {x!r}")
+        if kind == "path_table":
+            return {k: os.path.normpath(os.path.join(base_dir, x)) for k, x in v.items()}
+        return {k: (str(x).lower() if isinstance(x, bool) else str(x)) for k, x in v.items()}
     if kind == "float_table":
         if not isinstance(v, dict):
             raise err(where, f"must be a table of numbers, got {_type_name(v)} {v!r}")
@@ -643,7 +684,8 @@ def _reprefix(exc: Exception, data_file: str, file: str, default_field: str) -> 
         msg = msg[len(data_file) + 2:]
     field_name, problem = default_field, msg
     m = re.match(r"([a-z_]+(?:\.[a-z_]+)*): (.*)", msg, re.S)
-    if m and m.group(1) in ("terrain.file", "terrain.spacing", "model.urdf", "wheels", "mimic"):
+    if m and m.group(1) in ("terrain.file", "terrain.spacing", "model.urdf", "wheels", "mimic",
+                            "model.forward", "model.packages", "model.xacro_args"):
         field_name = {"wheels": "model.wheels", "mimic": "model.urdf"}.get(m.group(1), m.group(1))
         problem = m.group(2)
     return ScenarioError(file, field_name, f"{data_file}: {problem}")
@@ -671,21 +713,20 @@ def build_model(scn: Scenario):
 
     ms = scn.model
     try:
-        model = load_rover(ms.urdf, ms.floating, list(ms.wheels) if ms.wheels else None)
+        model = load_rover(ms.urdf, ms.floating, list(ms.wheels) if ms.wheels else None,
+                           wheel_radius=ms.wheel_radius, wheel_width=ms.wheel_width,
+                           xacro_args=ms.xacro_args, packages=ms.packages, forward=ms.forward)
     except ModelError as exc:
         raise _reprefix(exc, ms.urdf, scn.file, "model.urdf") from None
     except KeyError as exc:  # a <joint> without <child>, a wheel link that does not exist ...
         raise ScenarioError(scn.file, "model.urdf", f"{ms.urdf}: malformed URDF ({exc})") from None
     if ms.wheels:
         found = {w.name for w in model.wheels}
-        for link in ms.wheels:
+        for entry in ms.wheels:
+            link = entry if isinstance(entry, str) else entry["link"]
             if link not in found:
                 raise ScenarioError(scn.file, "model.wheels", f"'{link}' is not the child link of "
                                     f"a joint in {ms.urdf}")
-    if ms.wheel_radius is not None or ms.wheel_width is not None:
-        model.wheels = tuple(dataclasses.replace(
-            w, radius=ms.wheel_radius if ms.wheel_radius is not None else w.radius,
-            width=ms.wheel_width if ms.wheel_width is not None else w.width) for w in model.wheels)
     return model
 
 
@@ -695,19 +736,18 @@ def _wheel_centres(model) -> np.ndarray:
 
 
 def _forward_spin(model) -> np.ndarray:
-    """+1 where a positive spin rolls the wheel towards the base's +x, −1 where it rolls back."""
-    axles = model.wheel_centres(model.neutral())[1]
-    return np.array([1.0 if np.cross(a, [0.0, 0.0, 1.0])[0] >= 0.0 else -1.0 for a in axles])
+    """+1 where a positive spin rolls the wheel forward, −1 where it rolls back (the model's
+    command signs, rover_sim.model)."""
+    return np.array([getattr(w, "sign", 1.0) for w in model.wheels])
 
 
 def joint_groups(model) -> dict[str, tuple[str, ...]]:
-    """The named joint groups a command may use."""
-    y = _wheel_centres(model)[:, 1]
+    """The named joint groups a command may use (sides from the model's forward direction)."""
     wheels = tuple(w.joint for w in model.wheels)
     steer = tuple(j for j in model.joint_index if "steer" in j and j != "root_joint")
     return {"wheels": wheels,
-            "left_wheels": tuple(j for j, yi in zip(wheels, y) if yi > 1e-9),
-            "right_wheels": tuple(j for j, yi in zip(wheels, y) if yi < -1e-9),
+            "left_wheels": tuple(w.joint for w in model.wheels if w.side == "left"),
+            "right_wheels": tuple(w.joint for w in model.wheels if w.side == "right"),
             "steering": steer}
 
 
@@ -815,13 +855,13 @@ def _initial_state(scn: Scenario, model, terrain, rig) -> tuple[np.ndarray, np.n
                          ini.sink)
     v = np.zeros(model.nv)
     if model.floating:
-        v[0] = ini.speed  # free-flyer velocity is in the base frame: x is the heading
+        v[0:3] = ini.speed * np.asarray(model.forward)  # free-flyer velocity is in the base frame
         for w, sign in zip(model.wheels, _forward_spin(model)):
             v[w.iv] = sign * ini.speed / w.radius
     if rig is not None:
         q[model.iq(rig["vertical_joint"])] -= _rim_gap(model, terrain, q, rig["wheel_index"]) + ini.sink
         v[model.iv(rig["carriage_joint"])] = rig["v"]
-        v[model.iv(rig["wheel_joint"])] = rig["omega"]
+        v[model.iv(rig["wheel_joint"])] = rig["omega"] * model.wheels[rig["wheel_index"]].sign
     return q, v
 
 
