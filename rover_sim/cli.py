@@ -216,7 +216,45 @@ def _warm_up(sim, q0, v0) -> float:
     return time.perf_counter() - t0
 
 
+def _warn(line: str) -> None:
+    print(f"rover-sim: warning: {line}", file=sys.stderr)
+
+
+def _rover_lines(r) -> list[str]:
+    """The rover as the run sees it: wheels (name, r, b, side), forward, how other joints move."""
+    m = r.sim.model
+    lines = [f"rover {os.path.basename(m.urdf)}: {m.total_mass:.2f} kg, {m.nw} wheels, forward "
+             f"{_vec_text(getattr(m, 'forward', (1.0, 0.0, 0.0)))} ({getattr(m, 'forward_how', '+x')})"]
+    for w in m.wheels:
+        lines.append(f"  wheel {w.name:<22} r {w.radius:.4f} m  b {w.width:.4f} m  "
+                     f"{getattr(w, 'side', '') or '-':<6} {'+' if getattr(w, 'sign', 1.0) > 0 else '-'}spin "
+                     f"forward  ({getattr(w, 'source', '')})")
+    how: dict[str, list[str]] = {}
+    wheel_joints = {w.joint for w in m.wheels}
+    for c in r.commands:
+        for j in c.joints:
+            if j not in wheel_joints:
+                how.setdefault(c.kind if c.kind != "hold" else "held", []).append(j)
+    for mm in m.mimics:
+        how.setdefault("mimic", []).append(f"{mm.joint} = {mm.multiplier:g}·{mm.mimicked}")
+    named = {j for js in how.values() for j in js} | {mm.joint for mm in m.mimics}
+    free = [j for j in m.joint_index if j != "root_joint" and j not in wheel_joints and j not in named]
+    if free:
+        how["free"] = free
+    if how:
+        lines.append("  joints " + "; ".join(f"{k}: {', '.join(v)}" for k, v in how.items()))
+    return lines
+
+
+def _vec_text(v) -> str:
+    for name, u in (("+x", (1, 0, 0)), ("-x", (-1, 0, 0)), ("+y", (0, 1, 0)), ("-y", (0, -1, 0))):
+        if np.allclose(v, u):
+            return name
+    return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
+
+
 def cmd_run(args) -> int:
+    from .plausibility import Plausibility
     from .run import Progress, TraceRecorder, run
     from .scenario import build, load_scenario
     from .simulator import SimulationDiverged
@@ -226,12 +264,14 @@ def cmd_run(args) -> int:
     r = build(scn)
     sim, q0 = r.sim, r.q0
     out = None if args.no_trace else (args.output or f"{scn.name}.npz")
+    print("\n".join(_rover_lines(r)))
     warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
     rec = TraceRecorder()
+    plaus = Plausibility(emit=_warn)
     t0 = time.perf_counter()
     try:
-        run(r, [rec] + ([Progress(cb)] if cb is not None else []))
+        run(r, [rec, plaus] + ([Progress(cb)] if cb is not None else []))
     except SimulationDiverged as exc:
         raise _diverged(scn, exc) from None
     finally:
@@ -243,8 +283,10 @@ def cmd_run(args) -> int:
         channels = dict(trace.channels)
         channels["wheel_names"] = np.array(trace.wheel_names)
         channels.update(_terrain_sample(scn, sim, q0, channels))
-        write_trace(out, channels, run_meta(scn, r, trace))
+        write_trace(out, channels, run_meta(scn, r, trace, plaus.warnings))
     print(_summary(scn, r, trace, wall, out, warm))
+    n = plaus.count()
+    print(f"  warnings      {n}" + (" (on stderr; in the trace's meta[\"warnings\"])" if n else ""))
     return 0
 
 
@@ -361,9 +403,17 @@ def cmd_check(args) -> int:
     print(f"{scn.file}: ok")
     print(f"  name       {scn.name}" + (f" — {scn.description}" if scn.description else ""))
     print(f"  model      {m.urdf} ({'floating' if m.floating else 'fixed'} base, nq {m.nq}, "
-          f"nv {m.nv}, mass {m.total_mass:.2f} kg)")
+          f"nv {m.nv}, mass {m.total_mass:.2f} kg, forward "
+          f"{_vec_text(getattr(m, 'forward', (1.0, 0.0, 0.0)))}: {getattr(m, 'forward_how', '')})")
+    for line in getattr(m, "warnings", ()):
+        _warn(line)
     for w in m.wheels:
-        print(f"    wheel    {w.name:<22} joint {w.joint:<26} r {w.radius:.4f} m  b {w.width:.4f} m")
+        print(f"    wheel    {w.name:<22} joint {w.joint:<26} r {w.radius:.4f} m  b {w.width:.4f} m  "
+              f"{getattr(w, 'side', '') or '-':<6} {'+' if getattr(w, 'sign', 1.0) > 0 else '-'}spin "
+              f"forward  ({getattr(w, 'source', '')})")
+    for line in _rover_lines(r)[1:]:
+        if line.startswith("  joints "):
+            print("  " + line)
     print(f"  terrain    {scn.terrain.kind}")
     print(f"  soil       {soil.name if soil else 'none'}")
     print(f"  law        {scn.law.name} {law_params(scn.law)}")

@@ -12,8 +12,9 @@ attached to the simulator).  Observers:
 - :class:`LawRecorder`: the law's inputs and outputs (problem, state, u_next, applied wrench);
 - the test bed's steady-state detector (:mod:`rover_sim.testbed`).
 
-An observer has ``start(run, data)`` (optional) and ``after_step(run, data) -> bool`` (True stops
-the run after this step).  Without an observer that stops it, the run takes ``n_steps + 1`` steps
+An observer has ``start(run, data)`` (optional), ``after_step(run, data) -> bool`` (True stops
+the run after this step) and ``finish(run, data)`` (optional, after the last step of a run that
+did not raise; :class:`rover_sim.plausibility.Plausibility` reports there what held all run).  Without an observer that stops it, the run takes ``n_steps + 1`` steps
 (a record at t = duration needs the step that starts there: its forces).
 """
 from __future__ import annotations
@@ -74,6 +75,10 @@ def run(r: Run, observers: Sequence[Any] = (), data: SimData | None = None,
                 stop = True
         if stop:
             break
+    for obs in observers:
+        finish = getattr(obs, "finish", None)
+        if finish is not None:
+            finish(r, data)
     return data
 
 

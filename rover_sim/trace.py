@@ -97,7 +97,7 @@ def law_params(law) -> dict[str, Any]:
     return {f.name: getattr(law, f.name) for f in dataclasses.fields(law) if f.name != "soil"}
 
 
-def run_meta(scn, r, trace) -> dict[str, Any]:
+def run_meta(scn, r, trace, warnings: list | None = None) -> dict[str, Any]:
     """The ``meta`` of a trace of ``scn`` run as ``r`` (its :class:`~rover_sim.run.Run`): what ``rover-sim run`` writes, what
     golden traces carry, and what playback and ``compare`` read (URDF, joints, wheels, rows)."""
     sim = r.sim
@@ -113,7 +113,12 @@ def run_meta(scn, r, trace) -> dict[str, Any]:
             "wheel_radius": [w.radius for w in m.wheels], "wheel_width": [w.width for w in m.wheels],
             "urdf": os.path.abspath(m.urdf), "floating": bool(m.floating), "joints": joints,
             "dt": sim.h, "record_every": scn.record_every, "gravity": sim.gravity,
-            "energy_J": trace.energy_J, "testbed": r.rig}
+            "energy_J": trace.energy_J, "testbed": r.rig,
+            "warnings": list(warnings or []),  # rover_sim.plausibility: {kind, subject, t, value, message}
+            "forward": [float(x) for x in getattr(m, "forward", (1.0, 0.0, 0.0))],
+            "wheel_signs": [float(getattr(w, "sign", 1.0)) for w in m.wheels],
+            "model_input": {"xacro_args": dict(getattr(scn.model, "xacro_args", {}) or {}),
+                            "packages": dict(getattr(scn.model, "packages", {}) or {})}}
 
 
 def json_default(o):
