@@ -268,7 +268,7 @@ def cmd_run(args) -> int:
     warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
     rec = TraceRecorder()
-    plaus = Plausibility(emit=_warn)
+    plaus = Plausibility()  # its lines are printed once the run has ended well: an error stays one line
     t0 = time.perf_counter()
     try:
         run(r, [rec, plaus] + ([Progress(cb)] if cb is not None else []))
@@ -279,6 +279,8 @@ def cmd_run(args) -> int:
     wall = time.perf_counter() - t0
     trace = rec.result()
     _check_forces(scn, sim, trace)
+    for w in plaus.warnings:
+        _warn(w["message"])
     if out:
         channels = dict(trace.channels)
         channels["wheel_names"] = np.array(trace.wheel_names)

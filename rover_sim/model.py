@@ -360,9 +360,9 @@ def _discover_wheels(src, index, spec, radius, width, warnings):
             tyre = _Tyre(r_given, b_given, np.zeros(3), "given", 0.0)
         else:
             if tyre.misalign > ALIGN_EXACT:
-                warnings.append(f"{f}: wheels: '{child}': tyre ({tyre.source}) axis {tyre.misalign:.2g} "
+                warnings.append(f"{f}: wheels: '{child}': tyre ({tyre.source}) axis {tyre.misalign:.3g} "
                                 f"rad off the joint axis: taken as aligned (tolerance {ALIGN_TOL:g} rad)")
-            bigger = [w for w in why if "off the joint axis" in w]
+            bigger = [w for w in why if w != "no <collision>"]
             if bigger:
                 warnings.append(f"{f}: wheels: '{child}': collision(s) not taken as its tyre: "
                                 f"{'; '.join(bigger)}")

@@ -12,7 +12,9 @@ without stopping it (the physics errors of the URDF itself stop it earlier, at l
   rigid-wheel equations lose meaning as the entry angle ``θ_f = arccos(1 − z/r)`` passes 60°);
 - a joint past its URDF position limit: ``q_j < lower − LIMIT_TOL`` or ``q_j > upper + LIMIT_TOL``
   (revolute and prismatic joints with a ``<limit>``);
-- a wheel carrying no load for the whole run: never in contact with ``F_n > 0`` (at the end).
+- a wheel carrying no load for the whole run: never in contact with ``F_n > 0`` (at the end),
+  in a run long enough to tell: ``t_end ≥ 2 √(2 r / g)``, twice the time a wheel hanging a radius
+  above the ground takes to fall onto it (shorter runs, or g = 0, say nothing).
 
 Each kind warns once per body or joint, at its first occurrence; the record keeps the first time
 and the worst value over the run.  The model's load-time warnings (near-miss axles, rejected wheel
@@ -103,7 +105,9 @@ def chassis_points(model) -> tuple[np.ndarray, np.ndarray, str]:
 
 class Plausibility:
     """The observer (module docstring).  ``emit(line)`` is called once per new warning (the CLI
-    prints it on stderr); ``warnings`` holds them as dicts ``{kind, subject, t, value, message}``."""
+    prints it on stderr); ``warnings`` holds them as dicts ``{kind, subject, t, value, first_value,
+    message}``: ``t`` and ``first_value`` at the first occurrence, ``value`` the worst of the run
+    (m of depth or sinkage, rad or m past a limit)."""
 
     def __init__(self, every: int | None = None, emit: Callable[[str], None] | None = None):
         self.every = every
@@ -139,7 +143,8 @@ class Plausibility:
             if value > rec["value"]:
                 rec["value"] = value
             return
-        rec = {"kind": kind, "subject": subject, "t": t, "value": value, "message": message}
+        rec = {"kind": kind, "subject": subject, "t": t, "value": value, "first_value": value,
+               "message": message}
         self._seen[key] = rec
         self.warnings.append(rec)
         if self.emit is not None:
@@ -179,7 +184,11 @@ class Plausibility:
                       f"{worst:.4f} m")
 
     def finish(self, r, data) -> None:
-        for i in np.nonzero(~self._loaded)[0]:
+        g = float(r.sim.gravity)
+        if not g > 0.0:
+            return
+        settle = 2.0 * np.sqrt(2.0 * self._r / g)
+        for i in np.nonzero(~self._loaded & (data.t - r.t0 >= settle))[0]:
             self._add("no_load", self._names[i], data.t, 0.0,
                       f"wheel '{self._names[i]}' carried no load during the whole run "
                       f"({data.t:.3f} s)")
