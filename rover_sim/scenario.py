@@ -19,6 +19,15 @@ Schema (SI units; angles in degrees in the file, radians inside the code)::
                                 #   child has a collision cylinder along the joint axis
     wheel_radius = 0.15         # m, optional: overrides every wheel's radius
     wheel_width = 0.10          # m, optional: overrides every wheel's width
+                                # wheels may also be tables: [{link = "caster", radius = 0.05,
+                                #   width = 0.03}, "left_wheel"] (any link on a revolute or
+                                #   continuous joint; per-wheel sizes win over the two above)
+    forward = "-y"              # optional: +x | -x | +y | -y, the rover's forward in the base
+                                #   frame; default from the axles, towards +x (REP 103)
+    xacro_args = { use_gpu = "false" }     # optional: $(arg ...) of a .xacro model
+    packages = { my_robot_description = "../my_ws/src/my_robot_description" }
+                                # optional: package:// and $(find) directories, relative to this
+                                #   file; default: searched in the URDF's ancestor directories
 
     [terrain]
     kind = "flat"               # flat | slope | rough | heightmap

@@ -457,9 +457,11 @@ def check_mass_matrix(pm, path: str) -> None:
         iv, nv = pm.joints[jid].idx_v, pm.joints[jid].nv
         block = M[iv:iv + nv, iv:iv + nv]
         if np.linalg.eigvalsh(block)[0] <= 1e-12 * scale:
-            raise UrdfInputError(f"{path}: model.urdf: joint '{pm.names[jid]}': moves no mass or "
-                                 "inertia (its child links have no <inertial>): the mass matrix "
-                                 "is singular")
+            links = [f.name for f in pm.frames if f.parentJoint == jid and f.type == pin.FrameType.BODY]
+            raise UrdfInputError(f"{path}: model.urdf: joint '{pm.names[jid]}' (link "
+                                 f"{', '.join(repr(n) for n in links) or '?'}): moves no mass or "
+                                 "inertia (no <inertial> on the links it carries, or a point mass "
+                                 "turning about itself): the mass matrix is singular")
     raise UrdfInputError(f"{path}: model.urdf: the mass matrix is not positive definite at the "
                          "neutral configuration")
 
