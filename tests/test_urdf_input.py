@@ -317,3 +317,27 @@ def test_not_a_regular_file(tmp_path):
     b.write_bytes(b"\xff\xfe\x00<robot")
     with pytest.raises(ModelError, match="not UTF-8"):
         load_rover(b)
+
+
+# ------------------------------------------------------------------------------ fuzzing
+from hypothesis import example, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+NASTY = ["nan", "inf", "-inf", "-1", "0", "", "abc", "1 2", "1e400", "0x10", "1,5", "   ", "-0"]
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(st.sampled_from(sorted(GOOD_VALUES)), st.sampled_from(NASTY))
+@example("axis", "0 0 0")
+def test_any_bad_number_is_a_model_error_or_a_model(tmp_path_factory, key, value):
+    """Whatever a URDF number is replaced by, load_rover gives a model or one ModelError line
+    naming the file: never another exception."""
+    d = tmp_path_factory.mktemp("fuzz")
+    p = urdf(d, **{key: value})
+    try:
+        m = load_rover(p)
+    except ModelError as exc:
+        msg = str(exc)
+        assert msg.startswith(str(p)) and "\n" not in msg
+        return
+    assert m.nw == 1 and np.isfinite(m.total_mass) and m.total_mass > 0
