@@ -2,7 +2,9 @@
 
 A run can be numerically fine and physically meaningless; these checks say so, one line each,
 without stopping it (the physics errors of the URDF itself stop it earlier, at load, in
-:mod:`rover_sim.urdf_input`).  Checked on the state ``q_k`` of every ``every``-th step:
+:mod:`rover_sim.urdf_input`).  Checked on the state ``q_k`` of every ``every``-th step (default:
+``CHECK_DT`` of simulated time; what they look for lasts longer, and a check costs about as much
+as a step's Python overhead):
 
 - chassis below the terrain surface: the lowest point of the base body's collision shapes (the
   links welded to the root joint, wheels excepted; its centre of mass when it has none), in world,
@@ -12,7 +14,7 @@ without stopping it (the physics errors of the URDF itself stop it earlier, at l
   rigid-wheel equations lose meaning as the entry angle ``θ_f = arccos(1 − z/r)`` passes 60°);
 - a joint past its URDF position limit: ``q_j < lower − LIMIT_TOL`` or ``q_j > upper + LIMIT_TOL``
   (revolute and prismatic joints with a ``<limit>``);
-- a wheel carrying no load for the whole run: never in contact with ``F_n > 0`` (at the end),
+- a wheel carrying no load for the whole run: never in contact with ``F_n > 0`` at a sample,
   in a run long enough to tell: ``t_end ≥ 2 √(2 r / g)``, twice the time a wheel hanging a radius
   above the ground takes to fall onto it (shorter runs, or g = 0, say nothing).
 
@@ -34,6 +36,7 @@ CHASSIS_MARGIN = 0.01   # m: deeper than this below the surface is not a soft-so
 SINK_FRACTION = 0.5     # of the wheel radius
 LIMIT_TOL = 1e-3        # rad or m past a URDF limit
 RIM_POINTS = 24         # per rim of a cylinder
+CHECK_DT = 0.05         # s between checks (20 Hz)
 
 
 def _shape_points(col, src) -> tuple[np.ndarray, float]:
@@ -103,6 +106,13 @@ def chassis_points(model) -> tuple[np.ndarray, np.ndarray, str]:
     return np.vstack(pts), np.concatenate(ext), ", ".join(dict.fromkeys(names))
 
 
+def _quat_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
+    """Rotation of the unit quaternion (x, y, z, w) (Pinocchio's free-flyer order)."""
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
 class Plausibility:
     """The observer (module docstring).  ``emit(line)`` is called once per new warning (the CLI
     prints it on stderr); ``warnings`` holds them as dicts ``{kind, subject, t, value, first_value,
@@ -119,8 +129,9 @@ class Plausibility:
     def start(self, r, data) -> None:
         sim = r.sim
         m = sim.model
-        self.every = int(self.every or r.record_every or 1)
+        self.every = int(self.every or max(1, round(CHECK_DT / r.sim.h)))
         self._r = np.array([w.radius for w in m.wheels])
+        self._z_max = SINK_FRACTION * self._r
         self._names = [w.name for w in m.wheels]
         self._loaded = np.zeros(m.nw, dtype=bool)
         self._floating = bool(m.floating)
@@ -152,30 +163,31 @@ class Plausibility:
 
     # ---------------------------------------------------------------------------- checks
     def after_step(self, r, data) -> bool:
-        cs = data.contact
-        self._loaded |= np.asarray(cs.in_contact, bool) & (data.lam_out[:, 2] > 0.0)
         if (data.k - 1) % self.every:
             return False
+        cs = data.contact
+        self._loaded |= cs.in_contact & (data.lam_out[:, 2] > 0.0)
         t, q = data.t_prev, data.q_prev
-        deep = np.asarray(cs.z) - SINK_FRACTION * self._r
-        for i in np.nonzero(deep > 0.0)[0]:
-            self._add("sinkage", self._names[i], t, float(cs.z[i]),
-                      f"t = {t:.3f} s: wheel '{self._names[i]}' sinks {cs.z[i]:.4f} m, beyond half "
-                      f"its radius ({SINK_FRACTION * self._r[i]:.4f} m)")
+        z = cs.z
+        if (z > self._z_max).any():
+            for i in np.nonzero(z > self._z_max)[0]:
+                self._add("sinkage", self._names[i], t, float(z[i]),
+                          f"t = {t:.3f} s: wheel '{self._names[i]}' sinks {z[i]:.4f} m, beyond half "
+                          f"its radius ({self._z_max[i]:.4f} m)")
         if len(self._lim_iq):
             qj = q[self._lim_iq]
             past = np.maximum(self._lo - qj, qj - self._hi)
-            for k in np.nonzero(past > LIMIT_TOL)[0]:
-                self._add("joint_limit", self._lim_names[k], t, float(past[k]),
-                          f"t = {t:.3f} s: joint '{self._lim_names[k]}' at {qj[k]:.4f}, past its URDF "
-                          f"limit [{self._lo[k]:g}, {self._hi[k]:g}] by {past[k]:.4f}")
+            if past.max() > LIMIT_TOL:
+                for k in np.nonzero(past > LIMIT_TOL)[0]:
+                    self._add("joint_limit", self._lim_names[k], t, float(past[k]),
+                              f"t = {t:.3f} s: joint '{self._lim_names[k]}' at {qj[k]:.4f}, past its "
+                              f"URDF limit [{self._lo[k]:g}, {self._hi[k]:g}] by {past[k]:.4f}")
         if self._floating:
             self._chassis_check(t, q)
         return False
 
     def _chassis_check(self, t: float, q: np.ndarray) -> None:
-        M = pin.XYZQUATToSE3(q[:7])
-        W = self._P @ M.rotation.T + M.translation
+        W = self._P @ _quat_matrix(*q[3:7].tolist()).T + q[:3]
         depth = self._terrain.height(W[:, 0], W[:, 1]) - (W[:, 2] - self._ext)
         worst = float(depth.max())
         if worst > CHASSIS_MARGIN:

@@ -203,24 +203,29 @@ def expand_xacro(path: str, args: Mapping[str, str] | None = None,
                              "(pip install xacro)") from None
     base = os.path.dirname(os.path.abspath(path))
 
+    missing: list[UrdfInputError] = []
+
     def _find(pkg: str) -> str:
         d = find_package(pkg, base, packages)
         if d is None:
-            raise UrdfInputError(f"{path}: model.packages: package '{pkg}' ($(find {pkg})) not "
-                                 "found (give it in [model] packages = {{{pkg} = \"dir\"}})")
+            missing.append(UrdfInputError(
+                f"{path}: model.packages: package '{pkg}' ($(find {pkg})) not found (give its "
+                f"directory in [model] packages = {{ {pkg} = \"dir\" }})"))
+            raise missing[-1]
         return d
 
     saved = subst._eval_find
     subst._eval_find = _find  # xacro's own lookup needs ament_index (a ROS install)
+    noise = io.StringIO()
     try:
         with captured_stderr() as noise:
             doc = xacro.process_file(path, mappings={str(k): str(v) for k, v in (args or {}).items()})
             text = doc.toxml()
-    except UrdfInputError:
-        raise
     except Exception as exc:  # xacro raises XacroException, NameError, ... with its own text
+        if missing:  # xacro wraps what our $(find) raised
+            raise missing[0] from None
         msg = " ".join(str(exc).split()) or type(exc).__name__
-        extra = noise_line(noise.getvalue()) if "noise" in locals() else ""
+        extra = noise_line(noise.getvalue())
         raise UrdfInputError(f"{path}: model.urdf: xacro: {msg}"
                              + (f" ({extra})" if extra and extra not in msg else "")) from None
     finally:
