@@ -112,6 +112,32 @@ def test_a_mesh_that_is_not_round_about_the_axis_is_rejected_with_a_line(tmp_pat
         load_rover(write(tmp_path, one_wheel(col), "only_mesh.urdf"))
 
 
+@pytest.mark.parametrize("delta", [2e-6, 5e-4, 1.5e-3])
+def test_near_miss_mesh_measured_about_the_joint_axis(tmp_path, delta):
+    """A tyre mesh tilted by δ: its axis estimated from the hull's inertia, and its extent about
+    the joint axis that of a tilted disc, r' = r cos δ + (b/2) sin δ, b' = b cos δ + 2 r sin δ."""
+    stl = ROBOTS / "sixwheel_description" / "meshes" / "wheel.stl"
+    col = (f'<collision><origin rpy="{math.pi / 2 + delta!r} 0 0"/><geometry><mesh '
+           f'filename="{stl}"/></geometry></collision>')
+    m = load_rover(write(tmp_path, one_wheel(col)))
+    w = m.wheels[0]
+    r, b = gen.WHEEL_R, gen.WHEEL_B
+    assert abs(w.radius - (r * math.cos(delta) + 0.5 * b * math.sin(delta))) < TOL["mesh_radius"]
+    assert abs(w.width - (b * math.cos(delta) + 2 * r * math.sin(delta))) < TOL["mesh_width"]
+    line = [x for x in m.warnings if "taken as aligned" in x]
+    assert len(line) == 1
+    assert float(line[0].split("axis ")[1].split(" rad")[0]) == pytest.approx(delta, rel=1e-2)
+
+
+@pytest.mark.parametrize("delta", [3e-3, 0.1])
+def test_misaligned_mesh_rejected_with_a_line(tmp_path, delta):
+    stl = ROBOTS / "sixwheel_description" / "meshes" / "wheel.stl"
+    col = (f'<collision><origin rpy="{math.pi / 2 + delta!r} 0 0"/><geometry><mesh '
+           f'filename="{stl}"/></geometry></collision>')
+    with pytest.raises(ModelError, match=f"axis of symmetry is {delta:.3g} rad off the joint axis"):
+        load_rover(write(tmp_path, one_wheel(col)))
+
+
 def test_an_eccentric_mesh_is_not_a_tyre(tmp_path):
     stl = ROBOTS / "sixwheel_description" / "meshes" / "wheel.stl"
     col = (f'<collision><origin xyz="0.02 0 0" rpy="1.5707963267948966 0 0"/><geometry>'
