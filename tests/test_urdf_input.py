@@ -235,6 +235,20 @@ BAD_PHYSICS = {  # case: (URDF values, what the line must name)
 }
 
 
+@pytest.mark.parametrize("radius, length", [("0", "0.05"), ("-0.1", "0.05"), ("nan", "0.05"),
+                                             ("0.1", "inf"), ("abc", "0.05"), (None, "0.05")])
+def test_bad_tyre_dimensions_name_the_link(tmp_path, radius, length):
+    text = GOOD.format(**GOOD_VALUES)
+    attr = f'radius="{radius}" ' if radius is not None else ""
+    text = text.replace('radius="0.1" length="0.05"', f'{attr}length="{length}"')
+    p = tmp_path / "c.urdf"
+    p.write_text(text)
+    with pytest.raises(ModelError) as exc:
+        load_rover(p)
+    msg = str(exc.value)
+    assert msg.startswith(f"{p}: model.urdf: link 'wheel': collision cylinder") and "\n" not in msg
+
+
 @pytest.mark.parametrize("case", sorted(BAD_PHYSICS))
 @pytest.mark.parametrize("command", ["run", "check"])
 def test_bad_physics_exit_2_naming_the_link_or_joint(case, command, tmp_path, capsys):
