@@ -47,7 +47,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 

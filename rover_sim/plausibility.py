@@ -25,7 +25,6 @@ candidates, ignored mimics) are carried along under kind ``model``.  ``warnings`
 """
 from __future__ import annotations
 
-import math
 import os
 from typing import Any, Callable
 
@@ -117,7 +116,7 @@ class Plausibility:
     """The observer (module docstring).  ``emit(line)`` is called once per new warning (the CLI
     prints it on stderr); ``warnings`` holds them as dicts ``{kind, subject, t, value, first_value,
     message}``: ``t`` and ``first_value`` at the first occurrence, ``value`` the worst of the run
-    (m of depth or sinkage, rad or m past a limit)."""
+    (m of depth or sinkage, rad or m past a limit); None for the model's load-time warnings."""
 
     def __init__(self, every: int | None = None, emit: Callable[[str], None] | None = None):
         self.every = every
@@ -145,7 +144,7 @@ class Plausibility:
         self._hi = np.array([x[3] for x in lim])
         self._terrain = sim.terrain
         for line in getattr(m, "warnings", ()):
-            self._add("model", "", math.nan, math.nan, line)
+            self._add("model", "", None, None, line)  # JSON null: not a time of the run
 
     def _add(self, kind: str, subject: str, t: float, value: float, message: str) -> None:
         key = (kind, subject)

@@ -14,8 +14,9 @@ attached to the simulator).  Observers:
 
 An observer has ``start(run, data)`` (optional), ``after_step(run, data) -> bool`` (True stops
 the run after this step) and ``finish(run, data)`` (optional, after the last step of a run that
-did not raise; :class:`rover_sim.plausibility.Plausibility` reports there what held all run).  Without an observer that stops it, the run takes ``n_steps + 1`` steps
-(a record at t = duration needs the step that starts there: its forces).
+did not raise; :class:`rover_sim.plausibility.Plausibility` reports there what held all run).
+Without an observer that stops it, the run takes ``n_steps + 1`` steps (a record at t = duration
+needs the step that starts there: its forces).
 """
 from __future__ import annotations
 

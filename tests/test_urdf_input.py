@@ -273,7 +273,7 @@ def test_a_link_moving_no_mass_names_its_joint(tmp_path):
     <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>""")
     p = tmp_path / "f.urdf"
     p.write_text(text)
-    with pytest.raises(ModelError, match="joint 'flap_joint': moves no mass"):
+    with pytest.raises(ModelError, match=r"joint 'flap_joint' \(link 'flap'\): moves no mass"):
         load_rover(p)
 
 

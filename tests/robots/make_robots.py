@@ -14,10 +14,7 @@ The dimensions below are what the tests compare the discovered wheels with.
 """
 from __future__ import annotations
 
-import math
 import os
-
-import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 PKG = "sixwheel_description"
