@@ -193,7 +193,8 @@ def test_cli_prints_counts_and_stores_the_warnings(tmp_path, capsys):
     assert len(lines) == len(kinds) and all(ln.startswith("rover-sim: warning: ") for ln in lines)
     assert kinds == ["chassis"] + ["sinkage"] * 4   # 0.3 m into the ground, no contact forces
     assert f"  warnings      {len(kinds)} " in stdout
-    json.dumps(meta["warnings"])
+    with np.load(out) as z:  # plain JSON: no NaN or Infinity anywhere in the meta
+        json.loads(str(z["meta"]), parse_constant=lambda c: pytest.fail(f"meta holds {c}"))
 
 
 def test_clean_run_prints_nothing_on_stderr(tmp_path, capsys):

@@ -294,3 +294,37 @@ def test_rep103_forward_for_the_project_rovers():
 def test_bad_forward_value_names_the_field():
     with pytest.raises(ModelError, match="model.forward"):
         load_rover(MIRROR, forward="+z")
+
+
+# ----------------------------------------------------------------------------- command line
+def _run_cli(capsys, *argv):
+    from rover_sim.cli import main
+
+    rc = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_check_prints_wheels_forward_and_joints(capsys):
+    rc, out, err = _run_cli(capsys, "check", ROBOTS / "mirror4_drive.toml")
+    assert rc == 0 and err == ""
+    assert "forward -y: [model] forward = '-y'" in out
+    for name, side, sign in (("front_left_wheel", "left", "+"), ("front_right_wheel", "right", "-")):
+        line = [ln for ln in out.splitlines() if f"wheel    {name}" in ln][0]
+        assert f"r {gen.M4_R:.4f} m  b {gen.M4_B:.4f} m  {side}" in line and f"{sign}spin forward" in line
+    rc, out, err = _run_cli(capsys, "check", ROBOTS / "sixwheel_drive.toml")
+    assert rc == 0 and "joints held: front_left_pivot, front_right_pivot, rear_left_pivot, rear_right_pivot" in out
+
+
+@pytest.mark.parametrize("value, field", [
+    ('[{link = "front_left_wheel", radius = -1}]', "model.wheels[0].radius"),
+    ('[{link = "front_left_wheel", size = 1}]', "model.wheels[0].size"),
+    ('[{radius = 0.1}]', "model.wheels[0]"),
+    ('["ghost_link"]', "model.wheels"),
+    ('"+z"', None),
+])
+def test_bad_wheel_and_forward_keys_exit_2(capsys, value, field):
+    key = "model.forward" if field is None else "model.wheels"
+    rc, out, err = _run_cli(capsys, "check", ROBOTS / "mirror4_drive.toml", "--set", f"{key}={value}")
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    assert f": {field or key}: " in err, err
