@@ -157,7 +157,7 @@ def _internal(default: Any = None):
 class ModelSpec:
     """[model]: the rover."""
 
-    urdf: str = key(doc="rover URDF, relative to the scenario file", kind="path")
+    urdf: str = key(doc="rover .urdf or .xacro, relative to the scenario file", kind="path")
     floating: bool | None = key(None, "free-flyer base; default: fixed iff the URDF root link is "
                                 "'world' or 'frame'", kind=bool)
     wheels: tuple[Any, ...] | None = key(None, "wheel links (names, or tables {link, radius [m], "
