@@ -395,62 +395,13 @@ def _visual(item, meshes, caps) -> Visual:
 def resolve_uri(uri: str, urdf_path: str, packages: Mapping[str, str] | None = None) -> str | None:
     """The file a URDF mesh ``filename`` names, or None if it names no existing file.
 
-    - ``package://PKG/REL``: ``packages[PKG]/REL`` if the mapping names PKG; otherwise, for each
-      ancestor directory D of the URDF (its own directory first): D itself if D is named PKG or
-      its ``package.xml`` says ``<name>PKG</name>``, then ``D/PKG``, then a child of D whose
-      ``package.xml`` names PKG; the first of these that holds REL wins.
-    - ``file:///ABS`` (percent-decoded): that path; ``file://REL``: REL from the URDF's directory.
-    - a plain path: absolute as is, relative from the URDF's directory.
-    - any other scheme (``http://``, ...): None.
+    The project's one resolver, :func:`rover_sim.urdf_input.resolve_file`, from the URDF's
+    directory (``package://`` through ``packages`` then the URDF's ancestors, ``file://``, plain
+    paths).
     """
-    from urllib.parse import unquote, urlsplit
+    from .urdf_input import resolve_file
 
-    base = os.path.dirname(os.path.abspath(os.fspath(urdf_path)))
-    uri = str(uri).strip()
-    parts = urlsplit(uri)
-    scheme = parts.scheme.lower() if len(parts.scheme) > 1 else ""   # "C:" is a drive
-    if scheme == "package":
-        pkg, rel = parts.netloc, unquote(parts.path).lstrip("/")
-        if not pkg or not rel:
-            return None
-        cands = []
-        if packages and pkg in packages:
-            cands.append(os.path.join(os.fspath(packages[pkg]), rel))
-        d = base
-        while True:
-            if os.path.basename(d) == pkg or _package_name(d) == pkg:
-                cands.append(os.path.join(d, rel))
-            cands.append(os.path.join(d, pkg, rel))
-            with contextlib.suppress(OSError):
-                for child in sorted(os.scandir(d), key=lambda e: e.name):
-                    if child.is_dir() and _package_name(child.path) == pkg:
-                        cands.append(os.path.join(child.path, rel))
-            parent = os.path.dirname(d)
-            if parent == d:
-                break
-            d = parent
-    elif scheme == "file":
-        path = unquote(parts.netloc + parts.path)
-        cands = [path if os.path.isabs(path) else os.path.join(base, path)]
-    elif scheme:
-        return None
-    else:
-        cands = [uri if os.path.isabs(uri) else os.path.join(base, uri)]
-    return next((os.path.normpath(c) for c in cands if os.path.isfile(c)), None)
-
-
-def _package_name(d: str) -> str | None:
-    """The ``<name>`` in ``d/package.xml`` (a ROS package), or None."""
-    import xml.etree.ElementTree as ET
-
-    path = os.path.join(d, "package.xml")
-    if not os.path.isfile(path):
-        return None
-    try:
-        el = ET.parse(path).getroot().find("name")
-    except (ET.ParseError, OSError):
-        return None
-    return el.text.strip() if el is not None and el.text else None
+    return resolve_file(uri, os.path.dirname(os.path.abspath(os.fspath(urdf_path))), packages)
 
 
 class MeshGeometry(mg.Geometry):

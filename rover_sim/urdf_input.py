@@ -43,6 +43,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from typing import Iterator, Mapping
+from urllib.parse import unquote, urlsplit
 
 import numpy as np
 
@@ -166,6 +167,51 @@ def resolve_uri(uri: str, base_dir: str, packages: Mapping[str, str] | None = No
     return os.path.normpath(uri if os.path.isabs(uri) else os.path.join(base_dir, uri))
 
 
+
+def resolve_file(uri: str, base_dir: str, packages: Mapping[str, str] | None = None) -> str | None:
+    """The file a URDF mesh ``filename`` names, or None if it names no existing file.
+
+    - ``package://PKG/REL``: ``packages[PKG]/REL`` if the mapping names PKG; otherwise, for each
+      ancestor directory D of ``base_dir`` (itself first): D itself if D is named PKG or
+      its ``package.xml`` says ``<name>PKG</name>``, then ``D/PKG``, then a child of D whose
+      ``package.xml`` names PKG; the first of these that holds REL wins.
+    - ``file:///ABS`` (percent-decoded): that path; ``file://REL``: REL from ``base_dir``.
+    - a plain path: absolute as is, relative from ``base_dir``.
+    - any other scheme (``http://``, ...): None.
+    """
+    base = os.path.abspath(os.fspath(base_dir))
+    uri = str(uri).strip()
+    parts = urlsplit(uri)
+    scheme = parts.scheme.lower() if len(parts.scheme) > 1 else ""   # "C:" is a drive
+    if scheme == "package":
+        pkg, rel = parts.netloc, unquote(parts.path).lstrip("/")
+        if not pkg or not rel:
+            return None
+        cands = []
+        if packages and pkg in packages:
+            cands.append(os.path.join(os.fspath(packages[pkg]), rel))
+        d = base
+        while True:
+            if os.path.basename(d) == pkg or _package_name_of(d) == pkg:
+                cands.append(os.path.join(d, rel))
+            cands.append(os.path.join(d, pkg, rel))
+            with contextlib.suppress(OSError):
+                for child in sorted(os.scandir(d), key=lambda e: e.name):
+                    if child.is_dir() and _package_name_of(child.path) == pkg:
+                        cands.append(os.path.join(child.path, rel))
+            parent = os.path.dirname(d)
+            if parent == d:
+                break
+            d = parent
+    elif scheme == "file":
+        path = unquote(parts.netloc + parts.path)
+        cands = [path if os.path.isabs(path) else os.path.join(base, path)]
+    elif scheme:
+        return None
+    else:
+        cands = [uri if os.path.isabs(uri) else os.path.join(base, uri)]
+    return next((os.path.normpath(c) for c in cands if os.path.isfile(c)), None)
+
 # ---------------------------------------------------------------------------------- read
 def _read_text(path: str, what: str) -> str:
     if not os.path.exists(path):
@@ -265,8 +311,8 @@ def _resolve_meshes(src: UrdfSource) -> None:
         fn = mesh.get("filename")
         if not fn:
             continue
-        p = resolve_uri(fn, base, src.packages)
-        if p is not None and os.path.isfile(p):
+        p = resolve_file(fn, base, src.packages)
+        if p is not None:
             src.meshes[fn] = p
             mesh.set("filename", p)
         elif fn not in src.unresolved:
