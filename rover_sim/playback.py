@@ -253,8 +253,11 @@ def link_visuals(urdf: str, pm: pin.Model, model: RoverModel | None = None,
     import yourdfpy
 
     warn = warn if warn is not None else _warn_stderr
-    robot = yourdfpy.URDF.load(urdf, build_scene_graph=False, build_collision_scene_graph=False,
-                               load_meshes=False, load_collision_meshes=False).robot
+    # the expanded, mesh-resolved text the model was built from (a .xacro is not a URDF)
+    xml = getattr(getattr(model, "source", None), "xml", None)
+    robot = yourdfpy.URDF.load(io.StringIO(xml) if xml else urdf, build_scene_graph=False,
+                               build_collision_scene_graph=False, load_meshes=False,
+                               load_collision_meshes=False).robot
     colours = {m.name: m.color.rgba for m in robot.materials if m.color is not None}
     wheels = {w.name: w for w in model.wheels} if model is not None else {}
     meshes = _MeshCache(urdf, packages)
@@ -657,8 +660,9 @@ class Playback:
                  max_faces: int | None = None):
         self.trace, self.source, self.follow = trace, source, follow
         meta = trace["meta"] if isinstance(trace["meta"], dict) else {}
-        if packages is None and isinstance(meta.get("packages"), dict):
-            packages = meta["packages"]   # a recorder may store the run's package mapping
+        given = meta.get("model_input")
+        if packages is None and isinstance(given, dict) and isinstance(given.get("packages"), dict):
+            packages = given["packages"]   # the run's [model] packages
         self.warnings: list[str] = []    # the one-line warnings of building the scene
 
         def _warn(msg):
@@ -987,8 +991,13 @@ def _load_model(meta: Mapping[str, Any], source: str) -> RoverModel:
     if not os.path.isfile(urdf):
         raise TraceError(f"{source}: meta.urdf: {urdf}: file not found")
     floating = meta.get("floating")
+    given = meta.get("model_input")
+    given = given if isinstance(given, dict) else {}
+    tables = {k: v if isinstance(v, dict) and v else None
+              for k, v in ((k, given.get(k)) for k in ("xacro_args", "packages"))}
     try:
-        return load_rover(urdf, floating=None if floating is None else bool(floating))
+        return load_rover(urdf, floating=None if floating is None else bool(floating),
+                          xacro_args=tables["xacro_args"], packages=tables["packages"])
     except ModelError as exc:
         raise TraceError(f"{source}: meta.urdf: {exc}") from None
 

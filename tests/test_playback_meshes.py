@@ -328,7 +328,8 @@ def test_inertia_box_when_neither_visual_nor_collision_can_be_drawn(tmp_path):
 
     urdf = _variant(tmp_path, edit)
     trace = mesh_rover_trace(tmp_path / "variant.npz", urdf, duration=0.05,
-                             meta_extra={"packages": {"playback_rover_description": str(PKG_DIR)}})
+                             meta_extra={"model_input": {"packages": {
+                                 "playback_rover_description": str(PKG_DIR)}}})
     vis, warnings = FakeVis(), []
     pb = playback.build_scene(vis, read_trace(trace), warn=warnings.append)
     assert "/meshcat/rover/base_link/visual_0" in vis.objects   # the mapping from the meta
@@ -475,3 +476,20 @@ def test_a_urdf_without_visuals_is_drawn_from_its_collisions(tmp_path):
     for w in WHEELS:
         assert [v.name for v in links[w].visuals] == ["collision_0", "spin_marker_0",
                                                       "spin_marker_1"]
+
+
+def test_xacro_rover_is_drawn_from_its_expansion(tmp_path):
+    """A trace of a .xacro rover: playback expands it with the run's xacro_args and packages
+    (meta.model_input) and draws every link of the expansion, as for the expanded URDF."""
+    from rover_sim.cli import main
+
+    robots = pathlib.Path(__file__).parent / "robots"
+    out = tmp_path / "x.npz"
+    assert main(["run", str(robots / "sixwheel_xacro_drive.toml"), "--set", "sim.duration=0.05",
+                 "-o", str(out)]) == 0
+    pb = playback.Playback(read_trace(out), str(out), warn=lambda m: None)
+    expanded = load_rover(robots / "sixwheel_description" / "urdf" / "sixwheel.urdf.xacro",
+                          xacro_args={"steer_limit": "0.5"})
+    assert len(expanded.source.root.findall("link")) > 6
+    assert {lv.name for lv in pb.links} == {ln.get("name")
+                                            for ln in expanded.source.root.findall("link")}
