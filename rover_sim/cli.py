@@ -8,9 +8,13 @@
     rover-sim check SCENARIO.toml      rover-sim laws      rover-sim soils      rover-sim schema
     rover-sim compare A.npz B.npz [--tol CHANNEL=VALUE ...]   (exit 1 when outside tolerance)
 
-Exit codes: 0 done; 2 bad input (scenario, soil, law, model, terrain, trace) or a diverged run,
-with one line ``rover-sim: <file>: <field>: <problem>`` on stderr and no output file; 130 on
-Ctrl-C, with no partial file (every output goes through :func:`rover_sim.trace.atomic_write`).
+Exit codes: 0 done; 1 ``compare`` found differences, or an internal error (a bug: one line
+``rover-sim: internal error: ...``, never a traceback); 2 bad input (scenario, soil, law, model,
+terrain, trace, an output that cannot be written) or a diverged run, with one line
+``rover-sim: <file>: <field>: <problem>`` on stderr and no output file; 130 on Ctrl-C (SIGINT)
+and 143 on SIGTERM (128 + the signal number, as a shell reports a process killed by it), with one
+line and no partial file (every output goes through :func:`rover_sim.fileio.atomic_write`, and
+every output is checked before the simulation starts).
 """
 from __future__ import annotations
 
@@ -30,6 +34,11 @@ class CliError(ValueError):
     """Bad command-line input (one line)."""
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C (temporary files
+    removed, a sweep's workers stopped)."""
+
+
 def _bad_input() -> tuple[type[BaseException], ...]:
     from contact_laws.base import ParameterError
     from contact_laws.soil import SoilFileError
@@ -39,9 +48,57 @@ def _bad_input() -> tuple[type[BaseException], ...]:
     from .scenario import ScenarioError
     from .terrain import TerrainError
     from .trace import TraceError
+    from .fileio import InputError, OutputError
 
     return (CliError, ScenarioError, ModelError, TerrainError, SoilFileError, ParameterError,
-            TraceError, SimulationDiverged)
+            TraceError, SimulationDiverged, InputError, OutputError)
+
+
+def _check_outputs(*pairs: tuple[str | None, str], inputs: Sequence[str] = ()) -> None:
+    """Every output checked before any work (:func:`rover_sim.fileio.check_output`), none the
+    same file as another output or an input."""
+    from .fileio import OutputError, check_output
+
+    seen: dict[str, str] = {}
+    for path, option in pairs:
+        if not path:
+            continue
+        check_output(path, option)
+        real = os.path.realpath(path)
+        if real in seen:
+            raise OutputError(path, option, f"the same file as {seen[real]}")
+        for src in inputs:
+            if os.path.exists(path) and os.path.exists(src) and os.path.samefile(path, src):
+                raise OutputError(path, option, "is the input file; writing it would destroy it")
+        seen[real] = option
+
+
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 (0: one per CPU), got {n}")
+    return n
+
+
+def _finite_nonneg(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(x) and x >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return x
+
+
+def _warn_implausible(scn, model) -> None:
+    from .scenario import implausible
+
+    text = implausible(scn, model)
+    if text:
+        print(f"rover-sim: warning: {scn.file}: {text}", file=sys.stderr)
 
 
 def _floats(text: str, option: str) -> list[float]:
@@ -216,6 +273,23 @@ def _warm_up(sim, q0, v0) -> float:
     return time.perf_counter() - t0
 
 
+def _check_trace_size(scn, r) -> None:
+    """Refuse, before the run, a trace that would not fit ``record.max_bytes`` in memory."""
+    from .run import record_bytes, trace_bytes
+    from .scenario import ScenarioError
+
+    size, limit = trace_bytes(r), scn.record.max_bytes
+    if size <= limit:
+        return
+    m = int(limit // record_bytes(r.sim))  # records that fit; n_steps // e + 1 <= m  <=>  e > n_steps / m
+    hint = (f"record.every = {r.n_steps // m + 1} (record.dt = {(r.n_steps // m + 1) * r.h:g} s) "
+            "fits" if m >= 2 else "no record.every fits")
+    raise ScenarioError(scn.file, "record", f"the trace would hold {size / 1e9:.3g} GB in memory "
+                        f"({r.n_steps // r.record_every + 1} samples every {r.record_every} steps), "
+                        f"above record.max_bytes = {limit:.3g} bytes; {hint}, or raise "
+                        "record.max_bytes, or run with --no-trace")
+
+
 def cmd_run(args) -> int:
     from .run import Progress, TraceRecorder, run
     from .scenario import build, load_scenario
@@ -226,6 +300,10 @@ def cmd_run(args) -> int:
     r = build(scn)
     sim, q0 = r.sim, r.q0
     out = None if args.no_trace else (args.output or f"{scn.name}.npz")
+    _check_outputs((out, "-o"), inputs=[args.scenario])
+    if out:
+        _check_trace_size(scn, r)
+    _warn_implausible(scn, sim.model)
     warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
     rec = TraceRecorder()
@@ -281,16 +359,20 @@ def cmd_sweep(args) -> int:
     from .scenario import load_scenario
     from .testbed import EXTRA_COLUMNS, plot_sweep, sweep
 
+    from .fileio import all_or_nothing
+
     scn = load_scenario(args.scenario, args.set or (), args.law)
     slips = _floats(args.slips, "--slips")
+    _check_outputs((args.output, "-o"), (args.plot, "--plot"), inputs=[args.scenario])
     jobs = (os.cpu_count() or 1) if args.jobs == 0 else args.jobs
     try:
         rows = sweep(scn, slips, jobs, on_row=_row_note)
     except SimulationDiverged as exc:
         raise _diverged(scn, exc) from None
-    if args.plot:
-        plot_sweep(rows, args.plot, f"{scn.name}: {scn.law.name}")
-    _print_rows(rows, "dynamic test bed", args.output, EXTRA_COLUMNS)
+    with all_or_nothing():  # the CSV and the PNG appear together or not at all
+        if args.plot:
+            plot_sweep(rows, args.plot, f"{scn.name}: {scn.law.name}")
+        _print_rows(rows, "dynamic test bed", args.output, EXTRA_COLUMNS)
     return 0
 
 
@@ -301,8 +383,12 @@ def _soil_table(text: str) -> dict[str, Any]:
     if text in PRESETS:
         return {"preset": text}
     if text.endswith(".toml") or os.path.sep in text or os.path.exists(text):
-        if not os.path.isfile(text):
-            raise CliError(f"--soil: {text}: soil file not found")
+        from .fileio import InputError, max_bytes, read_text
+
+        try:
+            read_text(text, "soil file", max_bytes("soil"))
+        except InputError as exc:
+            raise CliError(f"--soil: {exc}") from None
         load_soil_file(text)  # its own errors name the file and the key
         return {"file": os.path.abspath(text)}
     raise CliError(f"--soil: unknown soil preset {text!r} (presets: {', '.join(sorted(PRESETS))}; "
@@ -317,6 +403,7 @@ def cmd_wheel(args) -> int:
     from .testbed import wheel_scenario, wheel_table
 
     slips = _floats(args.slip, "--slip")
+    _check_outputs((args.output, "-o"))
     try:
         get_law(args.law)
     except Exception as exc:
@@ -343,7 +430,8 @@ def _option_of(field: str) -> str:
     if field.startswith("contact.params."):
         return f"--param {field[len('contact.params.'):]}"
     return {"contact.law": "--law", "model.wheel_radius": "--radius",
-            "model.wheel_width": "--width", "testbed.load_N": "--load"}.get(
+            "model.wheel_width": "--width", "testbed.load_N": "--load", "sim.gravity": "--gravity",
+            "sim.dt": "--dt", "sim.duration": "--max-time", "testbed.max_time": "--max-time"}.get(
         field, "--soil" if field.startswith("soil") else field)
 
 
@@ -355,6 +443,7 @@ def cmd_check(args) -> int:
     scn = load_scenario(args.scenario, args.set or (), args.law)
     r = build(scn)
     sim = r.sim
+    _warn_implausible(scn, sim.model)
     sim.step(sim.create_data(), r.q0, r.v0, 0.0, None)  # the law and the step run on this model
     m = sim.model
     soil = scn.soil.soil
@@ -383,6 +472,7 @@ def cmd_plot(args) -> int:
     from .plotting import plot_trace
     from .trace import read_trace
 
+    _check_outputs((args.output, "-o"), inputs=[args.trace])
     plot_trace(read_trace(args.trace), args.output)
     print(f"rover-sim: plot -> {args.output}", file=sys.stderr)
     return 0
@@ -391,6 +481,7 @@ def cmd_plot(args) -> int:
 def cmd_play(args) -> int:
     from .trace import read_trace
 
+    _check_outputs((args.html, "--html"), inputs=[args.trace])
     read_trace(args.trace)  # a bad trace fails here with one line, before any server starts
     try:
         from . import playback
@@ -409,7 +500,14 @@ def cmd_play(args) -> int:
 def cmd_compare(args) -> int:
     from .testing import compare_command
 
-    return compare_command(args.obtained, args.expected, args.tol or ())
+    try:
+        return compare_command(args.obtained, args.expected, args.tol or ())
+    except _bad_input():
+        raise
+    except Exception as exc:  # noqa: BLE001 - exit 1 means "differences found": never a crash
+        text = " ".join(str(exc).split())[:200]
+        raise CliError(f"compare: {args.obtained} and {args.expected} cannot be compared "
+                       f"({type(exc).__name__}: {text})") from None
 
 
 def cmd_laws(args) -> int:
@@ -470,8 +568,8 @@ def _scenario_opts(p: argparse.ArgumentParser) -> None:
 def make_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="rover-sim", description="Multibody simulator for wheeled rovers on soft soil.",
-        epilog="Exit codes: 0 ok, 1 compare: outside tolerance, 2 bad input or a diverged run, "
-               "130 interrupted.")
+        epilog="Exit codes: 0 ok, 1 compare: outside tolerance (or an internal error), 2 bad "
+               "input or a diverged run, 130 interrupted (SIGINT), 143 terminated (SIGTERM).")
     ap.add_argument("--version", action="version",
                     version=f"rover-sim {__version__} (numpy {np.__version__})")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
@@ -494,7 +592,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="comma-separated slip ratios in [-1, 1] (default: %(default)s)")
     p.add_argument("-o", "--output", metavar="OUT.csv", help="CSV file (default: stdout)")
     p.add_argument("--plot", metavar="OUT.png", help="also plot drawbar pull, torque, sinkage")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
+    p.add_argument("--jobs", type=_jobs, default=1, metavar="N",
                    help="processes (0: one per CPU; default 1)")
     p.set_defaults(func=cmd_sweep)
 
@@ -509,10 +607,11 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--load", type=_positive, required=True, metavar="W", help="wheel load [N]")
     p.add_argument("--slip", required=True, metavar="S[,S...]", help="slip ratio(s) in [-1, 1]")
     p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a law parameter (repeatable)")
-    p.add_argument("--gravity", type=float, default=9.81, help="m/s² (dynamic test bed, bulldozing)")
+    p.add_argument("--gravity", type=_finite_nonneg, default=9.81,
+                   help="m/s² (dynamic test bed, bulldozing)")
     p.add_argument("--dt", type=_positive, default=1e-3, help="s, dynamic test bed step")
     p.add_argument("--max-time", type=_positive, default=20.0, help="s, dynamic test bed limit")
-    p.add_argument("--jobs", type=int, default=1, metavar="N", help="processes (dynamic test bed)")
+    p.add_argument("--jobs", type=_jobs, default=1, metavar="N", help="processes (dynamic test bed)")
     p.add_argument("-o", "--output", metavar="OUT.csv", help="CSV file instead of stdout")
     p.set_defaults(func=cmd_wheel)
 
@@ -562,23 +661,57 @@ def _dispatch(args) -> int:
     except bad as exc:
         print(f"rover-sim: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise
+    except MemoryError:
+        print("rover-sim: out of memory (a smaller sim.duration, a larger record.every, or "
+              "smaller input files)", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - a bug: one line, never a traceback
+        text = " ".join(str(exc).split())[:300]
+        print(f"rover-sim: internal error: {type(exc).__name__}: {text} (please report it, with "
+              "the command line)", file=sys.stderr)
+        return 1
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+def _sigterm_handler():
+    """Install the SIGTERM handler (main thread only); returns what to restore, or None."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The ``rover-sim`` command; returns the exit code (0, 2 or 130)."""
+    """The ``rover-sim`` command; returns the exit code (0, 1, 2, 130 or 143)."""
+    import signal
+
     parser = make_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, usage errors (argparse prints them)
         return int(exc.code or 0)
+    previous = _sigterm_handler()
     try:
         return _dispatch(args)
+    except Terminated:  # unwound like Ctrl-C: temporary files removed, workers stopped
+        print("rover-sim: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:  # every output is written atomically: nothing partial is left
         print("rover-sim: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # `rover-sim soils | head`
         sys.stderr.close()
         return 0
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -193,8 +193,13 @@ def load_rover(path: str | os.PathLike, floating: bool | None = None,
     """Load a rover URDF.  ``floating=None`` chooses a free-flyer root unless the URDF root is
     a link named ``world`` or ``frame`` (a fixed rig such as the single-wheel test bed)."""
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ModelError(f"{path}: model.urdf: file not found")
+    from .fileio import InputError, max_bytes, read_text
+
+    try:  # only a regular file of bounded size and UTF-8 text reaches the parsers
+        read_text(path, "model.urdf", max_bytes("urdf"))
+    except InputError as exc:
+        problem = "file not found" if exc.problem == "not found" else exc.problem
+        raise ModelError(f"{path}: model.urdf: {problem}") from None
     raw_wheels, mimics = _parse_wheels_and_mimics(path, wheel_links)
     if floating is None:
         root = ET.parse(path).getroot()

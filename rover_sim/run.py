@@ -152,6 +152,22 @@ class TraceRecorder:
                      self.energy)
 
 
+def record_bytes(sim: Simulator) -> int:
+    """Bytes one :class:`TraceRecorder` record holds: the float64 channels of its ``start``
+    (time, q, v, base position, per wheel sinkage, slip, slip angle, force 3, torque, frame 9,
+    contact point 3, joint efforts, row forces) and one bool per wheel."""
+    nw, nq, nv, nrows = sim.nw, sim.model.nq, sim.model.nv, len(sim.row_names)
+    floats = 1 + nq + nv + 3 + nw * (1 + 1 + 1 + 3 + 1 + 9 + 3) + nv + nrows
+    return 8 * floats + nw
+
+
+def trace_bytes(r: Run, record_every: int | None = None) -> int:
+    """Bytes the trace of ``r`` takes in memory once recorded (every ``record_every`` steps,
+    default the run's): what :class:`TraceRecorder` allocates at the start."""
+    every = int(record_every or r.record_every)
+    return (r.n_steps // every + 1) * record_bytes(r.sim)
+
+
 @dataclass
 class Progress:
     """Calls ``callback(k)`` after step k."""

@@ -80,6 +80,8 @@ Schema (SI units; angles in degrees in the file, radians inside the code)::
     every = 10                  # steps between recorded samples   (or:)  dt = 0.01  # s
     terrain_margin = 1.0        # m, terrain sampled for playback over the driven area + margin
     terrain_spacing = 0.05      # m, grid spacing of that sample (at most 256 × 256 points)
+    max_bytes = 1e9             # bytes: a run whose trace would hold more in memory is refused
+                                #   (before it starts) with the record.every that fits
 
 Commands default to nothing: a scenario with no ``[[commands]]`` does not drive.  Steering joints
 (names containing ``steer``) that no command names are held at their initial angle (0 unless
@@ -91,6 +93,10 @@ entries by index (``commands.0.value`` or ``commands[0].value``), values parsed 
 ``--law NAME`` replaces ``[contact]`` by that law with its default parameters (the scenario's soil
 stays); it is applied before the ``--set`` overrides, so ``--law coulomb --set
 contact.params.mu=0.3`` works.
+
+Values far outside any planetary body or rover (gravity above 30 m/s², a wheel radius outside
+1 cm–2 m, an initial sinkage deeper than the wheel radius) are accepted with one warning line
+(:func:`implausible`); NaN is refused for every number, even where infinity is allowed.
 """
 from __future__ import annotations
 
@@ -283,6 +289,8 @@ class RecordSpec:
                            lo=0.0, lo_open=True)
     terrain_margin: float = key(1.0, "terrain sampled over the driven area plus this", "m", lo=0.0)
     terrain_spacing: float = key(0.05, "grid spacing of the terrain sample", "m", lo=0.0, lo_open=True)
+    max_bytes: float = key(1e9, "largest trace a run may hold in memory (the run refuses above "
+                           "it, naming the record.every that fits)", "bytes", lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -346,6 +354,8 @@ def _is_number(v: Any) -> bool:
 
 
 def _range(where: str, v: float, m: Mapping[str, Any], err) -> None:
+    if v != v:  # NaN passes every comparison below, even for keys that allow inf
+        raise err(where, "must be a number, got nan")
     if m["finite"] and not math.isfinite(v):
         raise err(where, f"must be finite, got {v!r}")
     lo, hi = m["lo"], m["hi"]
@@ -465,6 +475,13 @@ def _soil(t: dict, err, base_dir: str, file: str) -> SoilSpec:
         raise err("soil", f"must be a table, got {_type_name(t)} {t!r}")
     kw = _table(SoilSpec, {k: t[k] for k in ("preset", "file") if k in t}, "soil", base_dir, err)
     values = {k: v for k, v in t.items() if k not in ("preset", "file")}
+    if kw.get("file") is not None:  # the soil law's loader opens it; only a bounded regular file
+        from .fileio import InputError, max_bytes, read_text
+
+        try:
+            read_text(kw["file"], "soil.file", max_bytes("soil"))
+        except InputError as exc:
+            raise err("soil.file", f"{exc.file}: {exc.problem}") from None
     try:
         soil = resolve_soil(kw.get("preset"), kw.get("file"), values, origin=file)
     except SoilFileError as exc:
@@ -615,18 +632,17 @@ def _descend(node: Any, part: str | int, nxt: str | int, file: str, dotted: str)
 def load_scenario(path: str | os.PathLike, overrides: Sequence[str] = (),
                   law: str | None = None) -> Scenario:
     """Read, override and validate a scenario file (see the module docstring)."""
+    from .fileio import InputError, max_bytes, read_text
+
     path = os.fspath(path)
     try:
-        with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ScenarioError(path, "file", "not found") from None
-    except IsADirectoryError:
-        raise ScenarioError(path, "file", "is a directory, not a scenario file") from None
-    except OSError as exc:
-        raise ScenarioError(path, "file", f"cannot read ({exc.strerror or exc})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raw = tomllib.loads(read_text(path, "file", max_bytes("scenario")))
+    except InputError as exc:
+        raise ScenarioError(path, "file", exc.problem) from None
+    except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(path, "toml", f"invalid TOML ({exc})") from None
+    except RecursionError:  # deeply nested arrays
+        raise ScenarioError(path, "toml", "invalid TOML (nested too deeply)") from None
     if law is not None:
         raw["contact"] = {"law": law}
     for ov in overrides:
@@ -674,8 +690,11 @@ def build_model(scn: Scenario):
         model = load_rover(ms.urdf, ms.floating, list(ms.wheels) if ms.wheels else None)
     except ModelError as exc:
         raise _reprefix(exc, ms.urdf, scn.file, "model.urdf") from None
-    except KeyError as exc:  # a <joint> without <child>, a wheel link that does not exist ...
-        raise ScenarioError(scn.file, "model.urdf", f"{ms.urdf}: malformed URDF ({exc})") from None
+    except (KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+        # the XML walk: a <joint> without <child>, a radius that is no number or is missing ...
+        text = " ".join(str(exc).split())[:160] or type(exc).__name__
+        raise ScenarioError(scn.file, "model.urdf", f"{ms.urdf}: malformed URDF "
+                            f"({type(exc).__name__}: {text})") from None
     if ms.wheels:
         found = {w.name for w in model.wheels}
         for link in ms.wheels:
@@ -686,7 +705,48 @@ def build_model(scn: Scenario):
         model.wheels = tuple(dataclasses.replace(
             w, radius=ms.wheel_radius if ms.wheel_radius is not None else w.radius,
             width=ms.wheel_width if ms.wheel_width is not None else w.width) for w in model.wheels)
+    _check_wheel_sizes(scn, model)
     return model
+
+
+def _check_wheel_sizes(scn: Scenario, model) -> None:
+    """A radius or width that is no positive finite number is bad input, named here; left to
+    the step it would show up as a divergence with the wrong advice."""
+    for w in model.wheels:
+        for what, value in (("radius", w.radius), ("width", w.width)):
+            if not (math.isfinite(value) and value > 0.0):
+                key_ = f"model.wheel_{what}"
+                given = getattr(scn.model, f"wheel_{what}") is not None
+                where = key_ if given else "model.urdf"
+                src = "" if given else f"{scn.model.urdf}: link '{w.name}': collision cylinder "
+                raise ScenarioError(scn.file, where, f"{src}{what} must be a positive finite "
+                                    f"number, got {value!r}" + ("" if given else
+                                    f" (or give {key_} in the scenario)"))
+
+
+# Bounds of the plausible, with what they come from: beyond them a value is almost surely a slip
+# of units (mm for m, a factor of 100) and the run, though it goes, answers nothing real.
+G_MAX = 30.0       # m/s²: Jupiter's 24.8 is the strongest surface gravity of a planet
+R_MIN, R_MAX = 0.01, 2.0   # m: micro-rover wheels ~2 cm, the Apollo LRV 0.41 m, mining trucks 2 m
+
+
+def implausible(scn: Scenario, model) -> str:
+    """One line naming the values far outside any planetary body or rover (gravity, wheel
+    radius, initial sinkage), or "" when all are plausible; the run goes on (a warning)."""
+    out = []
+    g = scn.sim.gravity
+    if g > G_MAX:
+        out.append(f"sim.gravity = {g:g} m/s² is beyond any planet's (Jupiter 24.8, Earth 9.81)")
+    radii = [w.radius for w in model.wheels]
+    for w in model.wheels:
+        if not (R_MIN <= w.radius <= R_MAX):
+            out.append(f"wheel '{w.name}' radius {w.radius:g} m is outside {R_MIN:g}–{R_MAX:g} m "
+                       "(a unit slip?)")
+            break
+    if radii and abs(scn.initial.sink) > min(radii):
+        out.append(f"initial.sink = {scn.initial.sink:g} m is more than the wheel radius "
+                   f"({min(radii):g} m)")
+    return "implausible: " + "; ".join(out) if out else ""
 
 
 def _wheel_centres(model) -> np.ndarray:

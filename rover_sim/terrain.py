@@ -167,26 +167,38 @@ class HeightMap(Terrain):
 
     @classmethod
     def from_file(cls, path: str, spacing: float, origin=(0.0, 0.0), height_scale: float = 1.0):
-        """``.npy`` (heights in m, times ``height_scale``) or greyscale ``.png`` (0..1 × scale)."""
-        if not os.path.isfile(path):
-            raise TerrainError(f"{path}: terrain.file: file not found")
+        """``.npy`` (heights in m, times ``height_scale``) or greyscale ``.png`` (0..1 × scale);
+        read through :func:`rover_sim.fileio.read_input` (a regular file, size-capped)."""
+        import io
+
+        from .fileio import InputError, max_bytes, read_input
+
         ext = os.path.splitext(path)[1].lower()
+        if ext not in (".npy", ".png"):
+            raise TerrainError(f"{path}: terrain.file: unsupported height-map format '{ext}' "
+                               "(use .npy or .png)")
+        try:
+            data = read_input(path, "terrain.file", max_bytes("heightmap"))
+        except InputError as exc:
+            raise TerrainError(str(exc)) from None
         try:
             if ext == ".npy":
-                Z = np.load(path, allow_pickle=False)
-            elif ext == ".png":
+                Z = np.load(io.BytesIO(data), allow_pickle=False)
+            else:
                 import matplotlib.image as mpimg
 
-                img = mpimg.imread(path)
+                img = mpimg.imread(io.BytesIO(data), format="png")
                 Z = img[..., :3].mean(axis=-1) if img.ndim == 3 else img
                 Z = Z.T[:, ::-1]  # image rows run top to bottom (−y); columns along +x
-            else:
-                raise TerrainError(f"{path}: terrain.file: unsupported height-map format '{ext}' "
-                                   "(use .npy or .png)")
-        except TerrainError:
-            raise
-        except Exception as exc:
-            raise TerrainError(f"{path}: terrain.file: cannot read height map ({exc})") from None
-        if not np.issubdtype(np.asarray(Z).dtype, np.number):
-            raise TerrainError(f"{path}: terrain.file: height map is not numeric")
+        except MemoryError:
+            raise TerrainError(f"{path}: terrain.file: height map too large to load") from None
+        except Exception as exc:  # noqa: BLE001 - numpy's and PIL's readers: all bad data
+            text = " ".join(str(exc).split())[:160] or type(exc).__name__
+            raise TerrainError(f"{path}: terrain.file: cannot read height map ({text})") from None
+        Z = np.asarray(Z)
+        if np.iscomplexobj(Z):
+            raise TerrainError(f"{path}: terrain.file: height map is complex ({Z.dtype}); heights "
+                               "must be real numbers")
+        if Z.dtype.kind not in "fiu":
+            raise TerrainError(f"{path}: terrain.file: height map is not numeric ({Z.dtype})")
         return cls(np.asarray(Z, float) * height_scale, spacing, origin, source=path)

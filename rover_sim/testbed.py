@@ -25,9 +25,12 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import ctypes
 import io
+import multiprocessing as mp
 import os
 import signal
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
@@ -156,9 +159,30 @@ def run_to_steady(scn: Scenario, slip: float | None = None,
 
 
 # ---------------------------------------------------------------------------------- sweeps
-def _ignore_sigint() -> None:
-    # workers leave Ctrl-C to the parent, which cancels them (no traceback per process)
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _worker_init(parent: int) -> None:
+    """A sweep worker: leaves Ctrl-C to the parent (which cancels it: no traceback per process),
+    dies on SIGTERM (not the parent's Python handler, inherited by fork), and dies with its
+    parent whatever kills it: Linux's PR_SET_PDEATHSIG sends it SIGKILL when the parent goes,
+    even by ``kill -9``.  The workers stay in the parent's process group, so a ``kill`` of the
+    group (a CI timeout, a shell's job control) reaches them too."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no libc prctl
+            pass
+    if os.getppid() != parent:  # the parent died before prctl took hold: nobody to work for
+        os._exit(1)
+
+
+def _pool_context():
+    # fork: the worker is the child of this process's main thread (what PDEATHSIG watches)
+    return mp.get_context("fork") if sys.platform.startswith("linux") else None
 
 
 def _one(raw: Mapping[str, Any], file: str, base_dir: str, slip: float) -> SteadyRow:
@@ -181,7 +205,8 @@ def sweep(scn: Scenario, slips: Sequence[float], jobs: int = 1,
                 on_row(out[-1])
         return out
     base_dir = os.path.dirname(os.path.abspath(scn.file))
-    ex = cf.ProcessPoolExecutor(max_workers=min(jobs, len(slips)), initializer=_ignore_sigint)
+    ex = cf.ProcessPoolExecutor(max_workers=min(jobs, len(slips)), mp_context=_pool_context(),
+                                initializer=_worker_init, initargs=(os.getpid(),))
     try:
         futs = [ex.submit(_one, dict(scn.raw), scn.file, base_dir, float(s)) for s in slips]
         out = []
@@ -203,7 +228,10 @@ def _kill(ex: cf.ProcessPoolExecutor) -> None:
     for p in procs:
         p.terminate()
     for p in procs:
-        p.join()
+        p.join(5.0)
+        if p.is_alive():  # stuck in a compiled kernel that ignores SIGTERM: no choice
+            p.kill()
+            p.join()
 
 
 # ------------------------------------------------------------------------- wheel command

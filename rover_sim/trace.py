@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from typing import Any, Mapping
 
@@ -34,23 +33,11 @@ class TraceError(ValueError):
 
 
 def atomic_write(path: str, write_fn, suffix: str = "") -> None:
-    """Write through a temporary file in the same directory and rename it into place, so that an
-    interrupted or failed write never leaves a half-written ``path``."""
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=suffix or os.path.splitext(path)[1])
-    os.close(fd)
-    try:
-        write_fn(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write through a temporary file beside ``path`` and rename it into place: see
+    :func:`rover_sim.fileio.atomic_write` (the one implementation)."""
+    from .fileio import atomic_write as _atomic_write
+
+    _atomic_write(path, write_fn, suffix)
 
 
 def write_trace(path: str, channels: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> None:
@@ -126,47 +113,129 @@ def json_default(o):
 
 
 def read_trace(path: str) -> dict[str, Any]:
-    """Load a trace; returns the channels with ``meta`` decoded to a dict."""
+    """Load a trace and check it fully (:func:`validate`); returns the channels with ``meta``
+    decoded to a dict.  Every command that reads a trace (plot, play, compare) reads it here."""
+    import io
+
+    from .fileio import InputError, max_bytes, read_input
+
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise TraceError(f"{path}: trace file not found")
+    limit = max_bytes("trace")
     try:
-        with np.load(path, allow_pickle=False) as z:
+        data = read_input(path, "trace", limit)
+    except InputError as exc:
+        raise TraceError(f"{path}: {'trace file not found' if exc.problem == 'not found' else exc.problem}") from None
+    try:
+        z = np.load(io.BytesIO(data), allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise TraceError(f"{path}: not a rover_sim trace: a single {type(z).__name__} "
+                             "(an .npy file?), not an .npz archive of channels")
+        with z:
+            unpacked = sum(info.file_size for info in z.zip.infolist())
+            if unpacked > limit:  # a zip bomb, or a trace beyond the read limit once unpacked
+                raise TraceError(f"{path}: trace: {unpacked} bytes unpacked; the limit is "
+                                 f"{limit} bytes (ROVER_SIM_MAX_INPUT_BYTES)")
             arrays = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise TraceError(f"{path}: not a rover_sim trace (.npz): {exc}") from None
-    validate(arrays, path)
+    except TraceError:
+        raise
+    except MemoryError:
+        raise TraceError(f"{path}: trace: too large to load in memory") from None
+    except Exception as exc:  # noqa: BLE001 - zipfile, zlib, numpy's format reader: all bad data
+        text = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise TraceError(f"{path}: not a rover_sim trace (.npz): {text}") from None
+    meta = validate(arrays, path)
     out = dict(arrays)
-    out["meta"] = json.loads(str(arrays["meta"]))
+    out["meta"] = meta
     return out
 
 
-def validate(arrays: Mapping[str, np.ndarray], path: str = "<trace>") -> None:
-    """Schema check: required channels present with consistent shapes and finite values."""
-    missing = [k for k in REQUIRED if k not in arrays]
-    if missing:
-        raise TraceError(f"{path}: not a rover_sim trace: missing channel(s) {', '.join(missing)}")
+_NUMERIC = ("time", "q", "v", "base_position", "wheel_sinkage", "wheel_slip", "wheel_slip_angle",
+            "wheel_force", "wheel_torque", "wheel_frame", "wheel_contact_point", "joint_effort",
+            "row_force", "terrain_x", "terrain_y", "terrain_z")
+
+
+def _shapes(N: int, nw: int, nq: int, nv: int, nrows: int | None,
+            nx: int | None, ny: int | None) -> dict[str, tuple]:
+    """Expected shape of each channel (None: any length on that axis)."""
+    return {"time": (N,), "q": (N, nq), "v": (N, nv), "base_position": (N, 3),
+            "wheel_names": (nw,), "wheel_sinkage": (N, nw), "wheel_slip": (N, nw),
+            "wheel_slip_angle": (N, nw), "wheel_force": (N, nw, 3), "wheel_torque": (N, nw),
+            "wheel_in_contact": (N, nw), "wheel_frame": (N, nw, 3, 3),
+            "wheel_contact_point": (N, nw, 3), "joint_effort": (N, nv), "row_force": (N, nrows),
+            "terrain_x": (nx,), "terrain_y": (ny,), "terrain_z": (nx, ny)}
+
+
+def _meta(arrays: Mapping[str, np.ndarray], path: str) -> dict[str, Any]:
+    m = np.asarray(arrays["meta"])
+    if m.ndim != 0 or m.dtype.kind not in "US":
+        raise TraceError(f"{path}: meta: must be one JSON string, got a {m.dtype} array of shape "
+                         f"{m.shape}")
     try:
-        meta = json.loads(str(arrays["meta"]))
-    except json.JSONDecodeError:
+        meta = json.loads(str(m.item().decode("utf-8") if m.dtype.kind == "S" else m.item()))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         raise TraceError(f"{path}: meta: not valid JSON") from None
+    if not isinstance(meta, dict):
+        raise TraceError(f"{path}: meta: must be a JSON object, got {type(meta).__name__}")
     ver = meta.get("schema_version")
-    if not isinstance(ver, int):
+    if not isinstance(ver, int) or isinstance(ver, bool):
         raise TraceError(f"{path}: meta.schema_version: missing")
     if ver > SCHEMA_VERSION:
         raise TraceError(f"{path}: meta.schema_version: {ver} is newer than this rover_sim "
                          f"reads ({SCHEMA_VERSION}); upgrade rover_sim")
-    N = arrays["time"].shape[0]
-    nw = arrays["wheel_names"].shape[0]
-    expect = {"base_position": (N, 3), "wheel_sinkage": (N, nw), "wheel_slip": (N, nw),
-              "wheel_slip_angle": (N, nw), "wheel_force": (N, nw, 3), "wheel_torque": (N, nw)}
+    rows = meta.get("row_names")
+    if rows is not None and not (isinstance(rows, list) and all(isinstance(r, str) for r in rows)):
+        raise TraceError(f"{path}: meta.row_names: must be a list of strings")
+    return meta
+
+
+def validate(arrays: Mapping[str, np.ndarray], path: str = "<trace>") -> dict[str, Any]:
+    """The full schema check of a trace (module docstring): required channels present, every
+    known channel of the right dtype (real numbers, strings for ``wheel_names``, booleans for
+    ``wheel_in_contact``) and shape, numbers finite, at least one sample, time strictly
+    increasing, ``meta`` one JSON object of a schema this version reads.  Returns the decoded
+    meta; raises :class:`TraceError` naming the file and the channel."""
+    missing = [k for k in REQUIRED if k not in arrays]
+    if missing:
+        raise TraceError(f"{path}: not a rover_sim trace: missing channel(s) {', '.join(missing)}")
+    meta = _meta(arrays, path)
+    a = {k: np.asarray(v) for k, v in arrays.items()}
+    for k in _NUMERIC:
+        if k in a and (a[k].dtype.kind not in "fiu"):
+            raise TraceError(f"{path}: {k}: must hold real numbers, got dtype {a[k].dtype}")
+    if a["wheel_names"].dtype.kind not in "US":
+        raise TraceError(f"{path}: wheel_names: must hold strings, got dtype {a['wheel_names'].dtype}")
+    if "wheel_in_contact" in a and a["wheel_in_contact"].dtype.kind != "b":
+        raise TraceError(f"{path}: wheel_in_contact: must hold booleans, got dtype "
+                         f"{a['wheel_in_contact'].dtype}")
+    for k in ("time", "wheel_names", "q", "v"):
+        if a[k].ndim != (1 if k in ("time", "wheel_names") else 2):
+            raise TraceError(f"{path}: {k}: must be {'1' if k in ('time', 'wheel_names') else '2'}-D, "
+                             f"got shape {a[k].shape}")
+    N, nw = a["time"].shape[0], a["wheel_names"].shape[0]
+    if N == 0:
+        raise TraceError(f"{path}: time: no samples")
+    rows = meta.get("row_names")
+    tx, ty = a.get("terrain_x"), a.get("terrain_y")
+    expect = _shapes(N, nw, a["q"].shape[1], a["v"].shape[1],
+                     len(rows) if rows is not None else None,
+                     tx.shape[0] if tx is not None and tx.ndim == 1 else None,
+                     ty.shape[0] if ty is not None and ty.ndim == 1 else None)
     for k, shape in expect.items():
-        if arrays[k].shape != shape:
-            raise TraceError(f"{path}: {k}: shape {arrays[k].shape}, expected {shape}")
-    for k in ("q", "v"):
-        if arrays[k].ndim != 2 or arrays[k].shape[0] != N:
-            raise TraceError(f"{path}: {k}: shape {arrays[k].shape}, expected ({N}, ·)")
-    for k in ("time", "q", "v", "base_position", "wheel_sinkage", "wheel_slip",
-              "wheel_slip_angle", "wheel_force", "wheel_torque"):
-        if not np.all(np.isfinite(arrays[k])):
+        if k not in a:
+            continue
+        got = a[k].shape
+        if len(got) != len(shape) or any(e is not None and g != e for g, e in zip(got, shape)):
+            want = "(" + ", ".join("·" if e is None else str(e) for e in shape) + ")"
+            raise TraceError(f"{path}: {k}: shape {got}, expected {want}")
+    for k in _NUMERIC:
+        if k in a and not np.all(np.isfinite(a[k])):
             raise TraceError(f"{path}: {k}: holds NaN or infinite values")
+    t = a["time"].astype(float)
+    if N > 1 and not np.all(np.diff(t) > 0.0):
+        i = int(np.flatnonzero(np.diff(t) <= 0.0)[0])
+        raise TraceError(f"{path}: time: must be strictly increasing (sample {i + 1}: "
+                         f"{t[i + 1]!r} after {t[i]!r})")
+    for k in ("terrain_x", "terrain_y"):
+        if k in a and a[k].size > 1 and not np.all(np.diff(a[k].astype(float)) > 0.0):
+            raise TraceError(f"{path}: {k}: must be strictly increasing")
+    return meta
