@@ -166,30 +166,12 @@ def _terrain_sample(scn, sim, q0, channels) -> dict[str, np.ndarray]:
     return {"terrain_x": axes[0], "terrain_y": axes[1], "terrain_z": sim.terrain.height(X, Y)}
 
 
-def _row_work(trace, sim) -> float:
-    """Positive work of the prescribed-velocity rows (a test bed's motors), from the samples, J."""
-    rows, t = trace.row_names, trace["time"]
-    if len(t) < 2:
-        return 0.0
-    work = 0.0
-    for i, name in enumerate(rows):
-        if name.startswith("velocity:"):
-            P = trace["row_force"][:, i] * trace["v"][:, sim.model.iv(name.split(":", 1)[1])]
-            work += float(np.sum(np.maximum(P[:-1], 0.0) * np.diff(t)))
-    return work
-
-
-def _summary(scn, r, trace, wall: float, out: str | None, warm: float = 0.0) -> str:
+def _summary(scn, r, st, wall: float, out: str | None, warm: float = 0.0) -> str:
+    """The one-screen summary of a run from its :class:`~rover_sim.run.RunStats`: motion, slip,
+    energy, a line per wheel, speed."""
     sim = r.sim
-    """The one-screen summary of a run: motion, slip, energy, a line per wheel, speed."""
-    ch = trace.channels
-    t, p = ch["time"], ch["base_position"]
-    path = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))) if len(t) > 1 else 0.0
-    net = p[-1] - p[0]
-    late = t >= t[0] + 0.1 * (t[-1] - t[0])  # skip the settling at the start
-    on = ch["wheel_in_contact"] & late[:, None]
-    mean_slip = float(ch["wheel_slip"][on].mean()) if on.any() else float("nan")
-    rows_work = _row_work(trace, sim)
+    path = st.path
+    net = st.p_last - st.p_first
     sim_time = scn.n_steps * sim.h
     soil = scn.soil.soil.name if scn.soil.soil else "none"
     lines = [f"{scn.name}: law {scn.law.name}, soil {soil}, terrain {scn.terrain.kind}, "
@@ -197,12 +179,12 @@ def _summary(scn, r, trace, wall: float, out: str | None, warm: float = 0.0) -> 
              f"  distance      {path:.3f} m along the path (net Δx {net[0]:+.3f} m, "
              f"Δy {net[1]:+.3f} m, Δz {net[2]:+.3f} m)",
              f"  mean speed    {path / max(sim_time, 1e-12):.4f} m/s",
-             f"  mean slip     {mean_slip:+.3f} (wheels in contact, after the first 10 %)",
-             f"  energy used   {trace.energy_J + rows_work:.2f} J (actuators {trace.energy_J:.2f} J, "
-             f"prescribed motions {rows_work:.2f} J)"]
-    lines += _wheel_lines(trace, late)
+             f"  mean slip     {st.mean_slip:+.3f} (wheels in contact, after the first 10 %)",
+             f"  energy used   {st.energy_J + st.row_work_J:.2f} J (actuators {st.energy_J:.2f} J, "
+             f"prescribed motions {st.row_work_J:.2f} J)"]
+    lines += _wheel_lines(st)
     if r.rig is not None:
-        lines.append(_rig_line(trace, r.rig))
+        lines.append(_rig_line(st, r.rig))
     rtf = sim_time / wall if wall > 0 else float("inf")
     lines.append(f"  wall time     {wall:.2f} s, real-time factor {rtf:.2f}")
     if warm > 1.0:
@@ -213,43 +195,34 @@ def _summary(scn, r, trace, wall: float, out: str | None, warm: float = 0.0) -> 
     return "\n".join(lines)
 
 
-def _wheel_lines(trace, late: np.ndarray) -> list[str]:
-    ch = trace.channels
+def _wheel_lines(st) -> list[str]:
     out = [f"  {'wheel':<24}{'max sinkage':>14}{'mean slip':>11}{'mean F_t':>10}{'mean F_n':>10}"
            f"{'mean torque':>13}"]
-    for i, name in enumerate(trace.wheel_names):
-        out.append(f"  {name:<24}{ch['wheel_sinkage'][:, i].max() * 1e3:>11.2f} mm"
-                   f"{ch['wheel_slip'][late, i].mean():>+11.3f}"
-                   f"{ch['wheel_force'][late, i, 0].mean():>8.1f} N"
-                   f"{ch['wheel_force'][late, i, 2].mean():>8.1f} N"
-                   f"{ch['wheel_torque'][late, i].mean():>9.2f} N·m")
+    slip, Ft, Fn, tq = (st.late_mean(k) for k in ("slip", "F_t", "F_n", "torque"))
+    for i, name in enumerate(st.wheel_names):
+        out.append(f"  {name:<24}{st.max_sinkage[i] * 1e3:>11.2f} mm{slip[i]:>+11.3f}"
+                   f"{Ft[i]:>8.1f} N{Fn[i]:>8.1f} N{tq[i]:>9.2f} N·m")
     return out
 
 
-def _rig_line(trace, rig) -> str:
+def _rig_line(st, rig) -> str:
     """Drawbar pull and torque as the rig measures them (constraint multipliers, DESIGN §4)."""
-    t, rows, F = trace["time"], trace.row_names, trace["row_force"]
-    last = t >= t[0] + 0.75 * (t[-1] - t[0])
-    dp = -F[last, rows.index(f"velocity:{rig['carriage_joint']}")].mean()
-    tq = F[last, rows.index(f"velocity:{rig['wheel_joint']}")].mean()
+    dp = -st.rig_mean(f"velocity:{rig['carriage_joint']}")
+    tq = st.rig_mean(f"velocity:{rig['wheel_joint']}")
     return (f"  test bed      slip {rig['slip']:g}, load {rig['load_N']:.1f} N: drawbar pull "
             f"{dp:.2f} N, torque {tq:.3f} N·m (mean of the last 25 %)")
 
 
-def _check_forces(scn, sim, trace) -> None:
+def _check_forces(scn, sim, st) -> None:
     """Forces far beyond the rover's weight: a blow-up the velocity check did not catch."""
     from .simulator import SimulationDiverged
-    from .testbed import excess_message, first_excess, force_limit
+    from .testbed import excess_message, force_limit
 
-    limit = force_limit(sim)
-    for key in ("wheel_force", "row_force", "joint_effort"):
-        a = trace[key]
-        i = first_excess(a, limit) if a.size else None
-        if i is not None:
-            t = float(trace["time"][i])
-            exc = SimulationDiverged(int(round(t / sim.h)), t,
-                                     excess_message(key.replace("_", " "), float(np.abs(a[i]).max()), limit))
-            raise _diverged(scn, exc)
+    if st.excess is not None:
+        what, t, value = st.excess
+        exc = SimulationDiverged(int(round(t / sim.h)), t,
+                                 excess_message(what, value, force_limit(sim)))
+        raise _diverged(scn, exc)
 
 
 def _diverged(scn, exc) -> Exception:
@@ -291,7 +264,8 @@ def _check_trace_size(scn, r) -> None:
 
 
 def cmd_run(args) -> int:
-    from .run import Progress, TraceRecorder, run
+    from .run import Progress, RunStats, TraceRecorder, run
+    from .testbed import force_limit
     from .scenario import build, load_scenario
     from .simulator import SimulationDiverged
     from .trace import run_meta, write_trace
@@ -306,23 +280,24 @@ def cmd_run(args) -> int:
     _warn_implausible(scn, sim.model)
     warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
-    rec = TraceRecorder()
+    stats = RunStats(force_limit(sim))
+    rec = TraceRecorder() if out else None  # --no-trace holds no trace: the summary streams
     t0 = time.perf_counter()
     try:
-        run(r, [rec] + ([Progress(cb)] if cb is not None else []))
+        run(r, [stats] + ([rec] if rec else []) + ([Progress(cb)] if cb is not None else []))
     except SimulationDiverged as exc:
         raise _diverged(scn, exc) from None
     finally:
         close()
     wall = time.perf_counter() - t0
-    trace = rec.result()
-    _check_forces(scn, sim, trace)
+    _check_forces(scn, sim, stats)
     if out:
+        trace = rec.result()
         channels = dict(trace.channels)
         channels["wheel_names"] = np.array(trace.wheel_names)
         channels.update(_terrain_sample(scn, sim, q0, channels))
         write_trace(out, channels, run_meta(scn, r, trace))
-    print(_summary(scn, r, trace, wall, out, warm))
+    print(_summary(scn, r, stats, wall, out, warm))
     return 0
 
 
@@ -565,8 +540,17 @@ def _scenario_opts(p: argparse.ArgumentParser) -> None:
                         "(repeatable; VALUE is a TOML literal or else a string)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line on stderr and exit 2, like every other bad input."""
+
+    def error(self, message: str):
+        cmd = self.prog[len("rover-sim"):].strip()
+        self.exit(2, f"rover-sim: {cmd + ': ' if cmd else ''}{' '.join(message.split())} "
+                     f"(see {self.prog} --help)\n")
+
+
 def make_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="rover-sim", description="Multibody simulator for wheeled rovers on soft soil.",
         epilog="Exit codes: 0 ok, 1 compare: outside tolerance (or an internal error), 2 bad "
                "input or a diverged run, 130 interrupted (SIGINT), 143 terminated (SIGTERM).")

@@ -27,6 +27,8 @@ from __future__ import annotations
 import contextlib
 import os
 import stat
+import sys
+import tempfile
 from typing import Callable, Iterator
 
 TMP_MARK = ".rover-sim-tmp-"
@@ -269,6 +271,10 @@ def atomic_write(path: str | os.PathLike, write_fn: Callable[[str], None], suffi
             _group.append((tmp, path))
             return
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a quota, a directory gone: the target is untouched
+        _unlink(tmp)
+        raise OutputError(path, "output", f"cannot write ({exc.strerror or exc}); the "
+                          "previous file, if any, is untouched") from None
     except BaseException:
         _unlink(tmp)
         raise
@@ -289,10 +295,36 @@ def all_or_nothing() -> Iterator[None]:
         pending = _group
         while pending:
             tmp, path = pending[0]
-            os.replace(tmp, path)
+            try:
+                os.replace(tmp, path)
+            except OSError as exc:
+                raise OutputError(path, "output", f"cannot write ({exc.strerror or exc})") from None
             pending.pop(0)
             _fsync_dir(os.path.dirname(path))
     finally:
         for tmp, _ in _group:
             _unlink(tmp)
         _group = None
+
+
+@contextlib.contextmanager
+def captured_stderr_fd(limit: int = 65536) -> Iterator[list[str]]:
+    """Collect what C/C++ code writes to file descriptor 2 inside the block (urdfdom prints its
+    parse errors there, several lines each), so that the caller can fold it into one line; the
+    list is filled when the block ends."""
+    lines: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):  # no fd 2 (embedded): nothing to capture
+        yield lines
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(tmp.read(limit).decode("utf-8", "replace").splitlines())

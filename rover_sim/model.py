@@ -206,12 +206,19 @@ def load_rover(path: str | os.PathLike, floating: bool | None = None,
         children = {j.find("child").get("link") for j in root.findall("joint")}
         roots = [ln.get("name") for ln in root.findall("link") if ln.get("name") not in children]
         floating = not (roots and roots[0] in ("world", "frame"))
-    try:
-        pm = (pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer()) if floating
-              else pin.buildModelFromUrdf(path))
-    except Exception as exc:  # Pinocchio raises bare RuntimeError / ValueError
+    from .fileio import captured_stderr_fd
+
+    failure = None
+    with captured_stderr_fd() as noise:  # urdfdom's own error lines, folded into one below
+        try:
+            pm = (pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer()) if floating
+                  else pin.buildModelFromUrdf(path))
+        except Exception as exc:  # Pinocchio raises bare RuntimeError / ValueError
+            failure = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    parser_errors = [ln.split(":", 1)[1].strip() for ln in noise if ln.lstrip().startswith("Error")]
+    if failure is not None or parser_errors:
         raise ModelError(f"{path}: Pinocchio cannot build the model: "
-                         f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+                         f"{'; '.join(([failure] if failure else []) + parser_errors[:3])}")
     if not raw_wheels:
         raise ModelError(f"{path}: wheels: no wheel found (a wheel is a continuous joint whose "
                          "child link has a collision cylinder aligned with the joint axis)")

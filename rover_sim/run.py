@@ -8,6 +8,7 @@ attached to the simulator).  Observers:
 
 - :class:`TraceRecorder`: the trace channels of DESIGN §6, every ``record_every`` steps; its
   ``n_records``-th record ends the run;
+- :class:`RunStats`: the summary's figures, accumulated without a trace;
 - :class:`Progress`: a callback with the step index;
 - :class:`LawRecorder`: the law's inputs and outputs (problem, state, u_next, applied wrench);
 - the test bed's steady-state detector (:mod:`rover_sim.testbed`).
@@ -150,6 +151,99 @@ class TraceRecorder:
         tr = self.trace
         return Trace({k: v[:self.i] for k, v in self.ch.items()}, tr.wheel_names, tr.row_names,
                      self.energy)
+
+
+class RunStats:
+    """The figures of the run summary, accumulated while the run goes, so that a run holds no
+    trace for them (``rover-sim run --no-trace``, and a run of any length): sampled like the
+    trace (every ``record_every`` steps, record i at t_i), it keeps the base path length
+    Σ‖Δp_xy‖, the first and last base position, each wheel's largest sinkage, the means over the
+    records i ≥ ⌈0.1 (n−1)⌉ ("after the first 10 %") of slip, F_t, F_n and wheel torque
+    ``r F_t − M_l``, the mean slip of the wheels in contact over those records, the positive
+    work of the prescribed-velocity rows Σ_i max(λ_i v_i, 0)(t_{i+1} − t_i) (a test bed's
+    motors), the mean joint-row forces over the records i ≥ ⌈0.75 (n−1)⌉ (the rig's
+    measurements), the actuator energy ∫ max(τ·v, 0) dt of every step, and the first record
+    whose wheel force, row force or joint effort exceeds ``force_limit`` (a blow-up the velocity
+    check missed).  Its last record ends the run, as :class:`TraceRecorder`'s does."""
+
+    def __init__(self, force_limit: float = np.inf):
+        self.force_limit = force_limit
+
+    def start(self, r: Run, data: SimData) -> None:
+        sim = r.sim
+        self.every, self._h = int(r.record_every), sim.h
+        self.n_rec = r.n_steps // self.every + 1
+        self.i_late = int(np.ceil(0.1 * (self.n_rec - 1) - 1e-9))
+        self.i_rig = int(np.ceil(0.75 * (self.n_rec - 1) - 1e-9))
+        self._floating, self._r = sim.model.floating, sim.contact.r
+        self.wheel_names = [w.name for w in sim.model.wheels]
+        self.row_names = list(sim.row_names)
+        self._vel = [(i, sim.model.iv(n.split(":", 1)[1])) for i, n in enumerate(self.row_names)
+                     if n.startswith("velocity:")]
+        nw, nr = sim.nw, len(self.row_names)
+        self.i, self.path, self.energy_J, self.row_work_J = 0, 0.0, 0.0, 0.0
+        self.p_first = self.p_last = None
+        self.t_first = self.t_last = 0.0
+        self.max_sinkage = np.full(nw, -np.inf)
+        self.n_late, self.n_rig, self.n_on, self.on_slip_sum = 0, 0, 0, 0.0
+        self.late_sum = {k: np.zeros(nw) for k in ("slip", "F_t", "F_n", "torque")}
+        self.rig_sum = np.zeros(nr)
+        self._P_prev: np.ndarray | None = None
+        self.excess: tuple[str, float, float] | None = None   # (channel, t, |value|)
+
+    def after_step(self, r: Run, data: SimData) -> bool:
+        if (data.k - 1) % self.every == 0:
+            self._record(data)
+            if self.i == self.n_rec:
+                return True
+        self.energy_J += self._h * max(data.power, 0.0)
+        return False
+
+    def _record(self, data: SimData) -> None:
+        cs, lam, t = data.contact, data.lam_out, data.t_prev
+        p = data.q_prev[:3].copy() if self._floating else cs.W_p_O.mean(axis=0)
+        rows = data.mu / self._h
+        if self.i == 0:
+            self.p_first, self.t_first = p, t
+        else:
+            self.path += float(np.hypot(*(p[:2] - self.p_last[:2])))
+        if self._vel:
+            P = np.array([rows[i] * data.v_prev[iv] for i, iv in self._vel])
+            if self._P_prev is not None:
+                self.row_work_J += float(np.maximum(self._P_prev, 0.0).sum()) * (t - self.t_last)
+            self._P_prev = P
+        self.max_sinkage = np.maximum(self.max_sinkage, cs.z)
+        if self.i >= self.i_late:
+            self.n_late += 1
+            for key_, x in (("slip", cs.slip), ("F_t", lam[:, 0]), ("F_n", lam[:, 2]),
+                            ("torque", self._r * lam[:, 0] - lam[:, 4])):
+                self.late_sum[key_] += x
+            on = np.asarray(cs.in_contact, bool)
+            self.on_slip_sum += float(cs.slip[on].sum())
+            self.n_on += int(on.sum())
+        if self.i >= self.i_rig:
+            self.n_rig += 1
+            self.rig_sum += rows
+        if self.excess is None:
+            for name, x in (("wheel force", lam[:, :3]), ("row force", rows),
+                            ("joint effort", data.tau)):
+                m = float(np.abs(x).max()) if np.size(x) else 0.0
+                if m > self.force_limit:
+                    self.excess = (name, float(t), m)
+                    break
+        self.p_last, self.t_last = p, t
+        self.i += 1
+
+    def late_mean(self, key_: str) -> np.ndarray:
+        return self.late_sum[key_] / max(self.n_late, 1)
+
+    @property
+    def mean_slip(self) -> float:
+        """Mean slip of the wheels in contact after the first 10 % (NaN if none was)."""
+        return self.on_slip_sum / self.n_on if self.n_on else float("nan")
+
+    def rig_mean(self, row: str) -> float:
+        return float(self.rig_sum[self.row_names.index(row)] / max(self.n_rig, 1))
 
 
 def record_bytes(sim: Simulator) -> int:

@@ -173,14 +173,14 @@ class HeightMap(Terrain):
 
         from .fileio import InputError, max_bytes, read_input
 
-        ext = os.path.splitext(path)[1].lower()
-        if ext not in (".npy", ".png"):
-            raise TerrainError(f"{path}: terrain.file: unsupported height-map format '{ext}' "
-                               "(use .npy or .png)")
         try:
             data = read_input(path, "terrain.file", max_bytes("heightmap"))
         except InputError as exc:
             raise TerrainError(str(exc)) from None
+        ext = os.path.splitext(path)[1].lower()
+        if ext not in (".npy", ".png"):
+            raise TerrainError(f"{path}: terrain.file: unsupported height-map format '{ext}' "
+                               "(use .npy or .png)")
         try:
             if ext == ".npy":
                 Z = np.load(io.BytesIO(data), allow_pickle=False)
