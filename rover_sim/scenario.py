@@ -527,6 +527,20 @@ def _law(contact: ContactSpec, soil: Soil | None, err) -> ContactLaw:
         raise err(f"contact.params.{exc.field}", problem) from None
 
 
+MAX_STEPS = 1e15  # steps a time span may count (an int for the run loop; ~1e5 years at 1 ms)
+
+
+def _check_step_counts(sim: SimSpec, record: RecordSpec, testbed: TestbedSpec | None, err) -> None:
+    """Every span the run counts in steps of sim.dt: a finite, countable number of steps."""
+    spans = [("sim.duration", sim.duration), ("record.dt", record.dt)]
+    if testbed is not None:
+        spans += [("testbed.max_time", testbed.max_time), ("testbed.window", testbed.window)]
+    for name, span in spans:
+        if span is not None and not (span / sim.dt <= MAX_STEPS):
+            raise err("sim.dt" if name == "sim.duration" else name,
+                      f"{name} / sim.dt = {span / sim.dt:.3g} steps, more than {MAX_STEPS:.0e}")
+
+
 def scenario_from_dict(raw: Mapping[str, Any], file: str = "<scenario>",
                        base_dir: str | None = None) -> Scenario:
     """Validate a parsed scenario table (``file`` names it in errors; paths relative to
@@ -564,6 +578,7 @@ def scenario_from_dict(raw: Mapping[str, Any], file: str = "<scenario>",
         raise err("record", "give either every or dt, not both")
     if sim.dt > sim.duration:
         raise err("sim.dt", f"must be <= sim.duration ({sim.duration:g} s), got {sim.dt:g}")
+    _check_step_counts(sim, record, testbed, err)
     if testbed is not None and testbed.min_time > testbed.max_time:
         raise err("testbed.min_time", f"must be <= max_time ({testbed.max_time:g} s)")
     law = _law(contact, soil.soil, err)
@@ -728,6 +743,7 @@ def _check_wheel_sizes(scn: Scenario, model) -> None:
 # of units (mm for m, a factor of 100) and the run, though it goes, answers nothing real.
 G_MAX = 30.0       # m/s²: Jupiter's 24.8 is the strongest surface gravity of a planet
 R_MIN, R_MAX = 0.01, 2.0   # m: micro-rover wheels ~2 cm, the Apollo LRV 0.41 m, mining trucks 2 m
+STEPS_MAX_PLAUSIBLE = 1e10  # steps: ~6 days at 50 µs per step
 
 
 def implausible(scn: Scenario, model) -> str:
@@ -746,6 +762,9 @@ def implausible(scn: Scenario, model) -> str:
     if radii and abs(scn.initial.sink) > min(radii):
         out.append(f"initial.sink = {scn.initial.sink:g} m is more than the wheel radius "
                    f"({min(radii):g} m)")
+    if scn.n_steps > STEPS_MAX_PLAUSIBLE:
+        out.append(f"sim.duration / sim.dt = {scn.n_steps:.3g} steps (days of computing at tens "
+                   "of µs per step)")
     return "implausible: " + "; ".join(out) if out else ""
 
 

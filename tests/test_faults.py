@@ -672,6 +672,21 @@ def test_nan_scenario_values_are_refused(sets, capsys, no_simulation):
     assert f"{FLAT}: {key}: " in one_line(err) and "nan" in err
 
 
+@pytest.mark.parametrize("sets,field", [
+    (["sim.dt=5e-324"], "sim.dt"),
+    (["record.dt=1e308"], "record.dt"),
+    (["testbed.max_time=1e308"], "testbed.max_time"),
+    (["testbed.window=1e300"], "testbed.window"),
+])
+def test_step_counts_that_cannot_be_counted(sets, field, capsys, no_simulation):
+    """A span of more than 1e15 steps (or an infinite one: 0.02 / 5e-324) names its key; it used
+    to be an OverflowError."""
+    for cmd in ("run", "sweep"):
+        rc, _, err = cli(capsys, cmd, TESTBED, *[a for s in sets for a in ("--set", s)])
+        assert rc == 2
+        assert f"{TESTBED}: {field}: " in one_line(err) and "steps" in err
+
+
 def test_limit_inf_is_still_allowed():
     from rover_sim.scenario import load_scenario
 
@@ -723,6 +738,7 @@ def test_wheel_option_errors_name_options(capsys):
     (["sim.gravity=1000"], "sim.gravity"),
     (["model.wheel_radius=125"], "radius"),
     (["initial.sink=0.9"], "initial.sink"),
+    (["sim.dt=1e-12"], "steps"),
 ])
 def test_implausible_values_warn_once(sets, word, capsys):
     rc, out, err = cli(capsys, "check", TESTBED, *[a for s in sets for a in ("--set", s)])

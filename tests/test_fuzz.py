@@ -169,6 +169,8 @@ def _scenario_fuzz(profile, tmp_path_factory, guarded, capsys):
     @example([("terrain.kind", '"heightmap"')])
     @example([("soil.file", '"/dev/zero"')])
     @example([("sim.duration", "1e5")])
+    @example([("sim.dt", "5e-324")])
+    @example([("testbed.max_time", "1e308")])
     def case(mutations):
         _scenario_case(mutations, tmp_path_factory.mktemp("scn"), guarded, capsys)
 
