@@ -95,7 +95,7 @@ def read_input(path: str | os.PathLike, field_name: str, limit: int) -> bytes:
     path = os.fspath(path)
     try:
         # O_NONBLOCK: opening a FIFO must not wait for a writer (fstat then refuses it)
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise InputError(path, field_name, "not found") from None
     except PermissionError:

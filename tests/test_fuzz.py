@@ -122,7 +122,10 @@ KEYS = sorted(set(_leaves(tomllib.loads(FLAT.read_text()))) | {
     "initial.joints", "terrain.kind", "terrain.file", "terrain.rms", "soil.file", "soil.n",
     "soil.k_phi", "soil.K", "contact.params.damping_ratio", "commands[0].limit",
     "commands[0].joints", "commands[0].times", "commands[0].values", "testbed.slip",
-    "sim.v_max", "sim.baumgarte", "unknown_table.key", "sim.unknown"})
+    "sim.v_max", "sim.baumgarte", "unknown_table.key", "sim.unknown",
+    # whole tables replaced by a value of another type
+    "sim", "model", "terrain", "soil", "contact", "contact.params", "initial", "initial.joints",
+    "commands", "commands[0]", "record", "name"})
 
 TOML_SPECIAL = ["nan", "-nan", "inf", "-inf", "0", "-0.0", "-1", "1e308", "5e-324", "[]", "{}",
                 '""', "1979-05-27", "07:32:00", "[[1]]", "[1, 'a']", "{ a = 1 }", "x", "true",
