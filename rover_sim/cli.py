@@ -339,6 +339,9 @@ def cmd_sweep(args) -> int:
     scn = load_scenario(args.scenario, args.set or (), args.law)
     slips = _floats(args.slips, "--slips")
     _check_outputs((args.output, "-o"), (args.plot, "--plot"), inputs=[args.scenario])
+    from .scenario import build_model
+
+    _warn_implausible(scn, build_model(scn))
     jobs = (os.cpu_count() or 1) if args.jobs == 0 else args.jobs
     try:
         rows = sweep(scn, slips, jobs, on_row=_row_note)
@@ -391,6 +394,11 @@ def cmd_wheel(args) -> int:
                              params, args.gravity, args.dt, args.max_time)
     except ScenarioError as exc:  # name the option, not the synthetic scenario
         raise CliError(f"{_option_of(exc.field)}: {exc.problem}") from None
+    from .scenario import implausible
+
+    text = implausible(scn, None).replace("sim.gravity", "--gravity")
+    if text:
+        print(f"rover-sim: warning: wheel: {text}", file=sys.stderr)
     try:
         rows, how = wheel_table(scn, slips, args.jobs)
     except SimulationDiverged as exc:

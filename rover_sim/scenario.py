@@ -748,15 +748,18 @@ STEPS_MAX_PLAUSIBLE = 1e10  # steps: ~6 days at 50 µs per step
 
 def implausible(scn: Scenario, model) -> str:
     """One line naming the values far outside any planetary body or rover (gravity, wheel
-    radius, initial sinkage), or "" when all are plausible; the run goes on (a warning)."""
+    radius, initial sinkage), or "" when all are plausible; the run goes on (a warning).
+    ``model`` None: the scenario's wheel_radius, if any, stands for the wheels."""
     out = []
     g = scn.sim.gravity
     if g > G_MAX:
         out.append(f"sim.gravity = {g:g} m/s² is beyond any planet's (Jupiter 24.8, Earth 9.81)")
-    radii = [w.radius for w in model.wheels]
-    for w in model.wheels:
-        if not (R_MIN <= w.radius <= R_MAX):
-            out.append(f"wheel '{w.name}' radius {w.radius:g} m is outside {R_MIN:g}–{R_MAX:g} m "
+    wheels = ([(w.name, w.radius) for w in model.wheels] if model is not None else
+              [("wheel", scn.model.wheel_radius)] if scn.model.wheel_radius is not None else [])
+    radii = [r for _, r in wheels]
+    for name, r in wheels:
+        if not (R_MIN <= r <= R_MAX):
+            out.append(f"wheel '{name}' radius {r:g} m is outside {R_MIN:g}–{R_MAX:g} m "
                        "(a unit slip?)")
             break
     if radii and abs(scn.initial.sink) > min(radii):

@@ -747,6 +747,19 @@ def test_implausible_values_warn_once(sets, word, capsys):
     assert line.startswith(f"rover-sim: warning: {TESTBED}: implausible: ") and word in line
 
 
+def test_implausible_values_warn_in_sweep_and_wheel(capsys):
+    rc, _, err = cli(capsys, "sweep", TESTBED, "--slips", "0.2", "--set", "sim.gravity=200",
+                     "--set", "testbed.max_time=0.3", "--set", "testbed.min_time=0.2")
+    assert rc == 0
+    warn = [ln for ln in err.splitlines() if "implausible" in ln]
+    assert len(warn) == 1 and "sim.gravity = 200" in warn[0]
+    rc, _, err = cli(capsys, "wheel", "--soil", "dry_sand", "--radius", "125", "--width", "0.1",
+                     "--load", "10", "--slip", "0.1", "--gravity", "100")
+    assert rc == 0
+    line = one_line(err)
+    assert "implausible" in line and "--gravity = 100" in line and "radius 125" in line
+
+
 def test_plausible_scenarios_do_not_warn(capsys):
     for scn in sorted((ROOT / "scenarios").glob("*.toml")):
         rc, _, err = cli(capsys, "check", scn)
