@@ -282,6 +282,23 @@ def atomic_write(path: str | os.PathLike, write_fn: Callable[[str], None], suffi
 
 
 @contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held (blocked, delivered at the end of the block) where possible."""
+    import signal
+
+    held = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    except (AttributeError, OSError, ValueError):  # not POSIX
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
 def all_or_nothing() -> Iterator[None]:
     """Inside this block, :func:`atomic_write` writes the temporary files and the renames wait
     for the end of the block: all of them then, or none if the block raises."""
@@ -292,15 +309,16 @@ def all_or_nothing() -> Iterator[None]:
     _group = []
     try:
         yield
-        pending = _group
-        while pending:
-            tmp, path = pending[0]
-            try:
-                os.replace(tmp, path)
-            except OSError as exc:
-                raise OutputError(path, "output", f"cannot write ({exc.strerror or exc})") from None
-            pending.pop(0)
-            _fsync_dir(os.path.dirname(path))
+        with _signals_held():  # Ctrl-C or SIGTERM between two renames waits until both are done
+            pending = _group
+            while pending:
+                tmp, path = pending[0]
+                try:
+                    os.replace(tmp, path)
+                except OSError as exc:
+                    raise OutputError(path, "output", f"cannot write ({exc.strerror or exc})") from None
+                pending.pop(0)
+                _fsync_dir(os.path.dirname(path))
     finally:
         for tmp, _ in _group:
             _unlink(tmp)

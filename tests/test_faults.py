@@ -258,6 +258,27 @@ def test_sigterm_during_a_run(tmp_path):
     assert not out.exists() and leftovers(tmp_path) == []
 
 
+def test_kill_9_during_the_write_then_the_next_write_cleans_up(tmp_path, capsys):
+    """A real kill -9 in the middle of the write leaves the (recognisable) temporary file and
+    the old output; the next run to the same path removes it and writes the new trace."""
+    out = tmp_path / "t.npz"
+    out.write_bytes(OLD)
+    p = subprocess.Popen([sys.executable, "-c", _SLOW_WRITE, "run", str(TESTBED), *SHORT,
+                          "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=_env())
+    tmp = pathlib.Path(fileio.temp_name(out, p.pid))
+    deadline = time.monotonic() + TOL["signal_rc_wait_s"]
+    while not tmp.exists():
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.05)
+    p.kill()
+    p.communicate(timeout=TOL["signal_rc_wait_s"])
+    assert leftovers(tmp_path) == [tmp.name] and out.read_bytes() == OLD
+    rc, _, err = cli(capsys, "run", TESTBED, *SHORT, "-o", out)
+    assert rc == 0, err
+    assert leftovers(tmp_path) == [] and read_trace(out)["time"].size > 0
+
+
 def _dead_pid() -> int:
     p = subprocess.Popen([sys.executable, "-c", "pass"])
     p.wait()
@@ -310,6 +331,25 @@ def test_sweep_outputs_are_all_or_nothing(tmp_path, capsys, monkeypatch):
                      "--set", "testbed.min_time=0.5", "-o", csv_path, "--plot", png)
     assert rc == 0, err
     assert png.read_bytes()[:4] == b"\x89PNG" and csv_path.read_text().startswith("slip,")
+
+
+def test_sigterm_between_the_two_renames_waits_for_both(tmp_path, capsys, monkeypatch):
+    """SIGTERM right after the PNG's rename: held until the CSV's is done too, then exit 143."""
+    csv_path, png = tmp_path / "s.csv", tmp_path / "s.png"
+    real, calls = os.replace, []
+
+    def replace(a, b):
+        real(a, b)
+        calls.append(b)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(fileio.os, "replace", replace)
+    rc, _, err = cli(capsys, "sweep", TESTBED, "--slips", "0.2", "--set", "testbed.max_time=0.6",
+                     "--set", "testbed.min_time=0.5", "-o", csv_path, "--plot", png)
+    assert rc == 143 and err.strip().splitlines()[-1] == "rover-sim: terminated"
+    assert "Traceback" not in err
+    assert len(calls) == 2 and png.exists() and csv_path.exists() and leftovers(tmp_path) == []
 
 
 # ---------------------------------------------------- Why 3: a killed sweep orphans its workers
