@@ -283,19 +283,24 @@ def atomic_write(path: str | os.PathLike, write_fn: Callable[[str], None], suffi
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM held (blocked, delivered at the end of the block) where possible."""
+    """SIGINT and SIGTERM deferred to the end of the block (main thread; a signal mask would
+    not do: the kernel hands a process signal to any thread that does not block it)."""
     import signal
+    import threading
 
-    held = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    except (AttributeError, OSError, ValueError):  # not POSIX
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
+    caught: list[int] = []
+    held = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.signal(s, lambda signum, frame: caught.append(signum)) for s in held}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in old.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        if caught:
+            signal.raise_signal(caught[0])  # now handled as it would have been
 
 
 @contextlib.contextmanager
