@@ -16,7 +16,7 @@ SIGTERM, which the CLI turns into an exception) the temporary file is removed an
 untouched.  A ``kill -9`` cannot be caught: the temporary file it leaves is removed by the next
 write to the same path, once its PID is no longer alive.  Inside :func:`all_or_nothing` the
 renames wait until every file of the group is written, so a multi-file output (a sweep's CSV and
-PNG) appears completely or not at all.
+PNG) appears completely or not at all (SIGINT and SIGTERM are deferred across the renames).
 
 :func:`check_output` is the check a command makes *before* it simulates: the path is not a
 directory or a special file, and its directory is (or can be created) writable, so that a long
