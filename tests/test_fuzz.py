@@ -190,6 +190,45 @@ def test_mutated_main_scenario_long(tmp_path_factory, guarded, capsys):
     _scenario_fuzz(SLOW, tmp_path_factory, guarded, capsys)
 
 
+TESTBED_KEYS = sorted(set(_leaves(tomllib.loads(TESTBED.read_text()))) | {
+    "testbed", "testbed.carriage_joint", "testbed.wheel_joint", "testbed.vertical_joint",
+    "model.wheel_radius", "contact.law", "contact.params.damping_ratio"})
+SWEEP_MUTATIONS = st.lists(st.tuples(st.sampled_from(TESTBED_KEYS), VALUES), min_size=1, max_size=3)
+SLIPS = st.one_of(st.sampled_from(["0.2", "0,0.5", "-1,1", "-0.3"]),
+                  st.sampled_from(["nan", "2", "", "0.1,x", "inf", ","]))
+
+
+def _sweep_fuzz(profile, tmp_path_factory, guarded, capsys):
+    OUTCOMES.clear()
+
+    @profile
+    @given(SWEEP_MUTATIONS, SLIPS)
+    @example([("testbed.tol", "0.01")], "0.2")
+    @example([("testbed.window", "1e300")], "0.2")
+    @example([("testbed.wheel_joint", '"carriage_joint"')], "0.2")
+    def case(mutations, slips):
+        out = tmp_path_factory.mktemp("sweep") / "s.csv"
+        argv = ["sweep", TESTBED, "--slips", slips, "--set", "testbed.max_time=0.15",
+                "--set", "testbed.min_time=0.1", "--set", "testbed.window=0.05", "-o", out]
+        for k, v in mutations:
+            argv += ["--set", f"{k}={v}"]
+        rc, _, err, budget = guarded(argv, capsys)
+        check_outcome(rc, err, budget)
+        assert out.exists() == (rc == 0)
+
+    case()
+    assert OUTCOMES[0] and OUTCOMES[2], OUTCOMES
+
+
+def test_mutated_testbed_sweep(tmp_path_factory, guarded, capsys):
+    _sweep_fuzz(FAST, tmp_path_factory, guarded, capsys)
+
+
+@pytest.mark.slow
+def test_mutated_testbed_sweep_long(tmp_path_factory, guarded, capsys):
+    _sweep_fuzz(SLOW, tmp_path_factory, guarded, capsys)
+
+
 # ---------------------------------------------------------------- random bytes as files
 def _mutated(valid: bytes):
     """A valid file truncated, overwritten at a few places, or with bytes inserted."""
