@@ -8,9 +8,13 @@
     rover-sim check SCENARIO.toml      rover-sim laws      rover-sim soils      rover-sim schema
     rover-sim compare A.npz B.npz [--tol CHANNEL=VALUE ...]   (exit 1 when outside tolerance)
 
-Exit codes: 0 done; 2 bad input (scenario, soil, law, model, terrain, trace) or a diverged run,
-with one line ``rover-sim: <file>: <field>: <problem>`` on stderr and no output file; 130 on
-Ctrl-C, with no partial file (every output goes through :func:`rover_sim.trace.atomic_write`).
+Exit codes: 0 done; 1 ``compare`` found differences, or an internal error (a bug: one line
+``rover-sim: internal error: ...``, never a traceback); 2 bad input (scenario, soil, law, model,
+terrain, trace, an output that cannot be written) or a diverged run, with one line
+``rover-sim: <file>: <field>: <problem>`` on stderr and no output file; 130 on Ctrl-C (SIGINT)
+and 143 on SIGTERM (128 + the signal number, as a shell reports a process killed by it), with one
+line and no partial file (every output goes through :func:`rover_sim.fileio.atomic_write`, and
+every output is checked before the simulation starts).
 """
 from __future__ import annotations
 
@@ -30,6 +34,11 @@ class CliError(ValueError):
     """Bad command-line input (one line)."""
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C (temporary files
+    removed, a sweep's workers stopped)."""
+
+
 def _bad_input() -> tuple[type[BaseException], ...]:
     from contact_laws.base import ParameterError
     from contact_laws.soil import SoilFileError
@@ -39,9 +48,57 @@ def _bad_input() -> tuple[type[BaseException], ...]:
     from .scenario import ScenarioError
     from .terrain import TerrainError
     from .trace import TraceError
+    from .fileio import InputError, OutputError
 
     return (CliError, ScenarioError, ModelError, TerrainError, SoilFileError, ParameterError,
-            TraceError, SimulationDiverged)
+            TraceError, SimulationDiverged, InputError, OutputError)
+
+
+def _check_outputs(*pairs: tuple[str | None, str], inputs: Sequence[str] = ()) -> None:
+    """Every output checked before any work (:func:`rover_sim.fileio.check_output`), none the
+    same file as another output or an input."""
+    from .fileio import OutputError, check_output
+
+    seen: dict[str, str] = {}
+    for path, option in pairs:
+        if not path:
+            continue
+        check_output(path, option)
+        real = os.path.realpath(path)
+        if real in seen:
+            raise OutputError(path, option, f"the same file as {seen[real]}")
+        for src in inputs:
+            if os.path.exists(path) and os.path.exists(src) and os.path.samefile(path, src):
+                raise OutputError(path, option, "is the input file; writing it would destroy it")
+        seen[real] = option
+
+
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 (0: one per CPU), got {n}")
+    return n
+
+
+def _finite_nonneg(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(x) and x >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return x
+
+
+def _warn_implausible(scn, model) -> None:
+    from .scenario import implausible
+
+    text = implausible(scn, model)
+    if text:
+        _warn(f"{scn.file}: {text}")
 
 
 def _floats(text: str, option: str) -> list[float]:
@@ -109,30 +166,12 @@ def _terrain_sample(scn, sim, q0, channels) -> dict[str, np.ndarray]:
     return {"terrain_x": axes[0], "terrain_y": axes[1], "terrain_z": sim.terrain.height(X, Y)}
 
 
-def _row_work(trace, sim) -> float:
-    """Positive work of the prescribed-velocity rows (a test bed's motors), from the samples, J."""
-    rows, t = trace.row_names, trace["time"]
-    if len(t) < 2:
-        return 0.0
-    work = 0.0
-    for i, name in enumerate(rows):
-        if name.startswith("velocity:"):
-            P = trace["row_force"][:, i] * trace["v"][:, sim.model.iv(name.split(":", 1)[1])]
-            work += float(np.sum(np.maximum(P[:-1], 0.0) * np.diff(t)))
-    return work
-
-
-def _summary(scn, r, trace, wall: float, out: str | None, warm: float = 0.0) -> str:
+def _summary(scn, r, st, wall: float, out: str | None, warm: float = 0.0) -> str:
+    """The one-screen summary of a run from its :class:`~rover_sim.run.RunStats`: motion, slip,
+    energy, a line per wheel, speed."""
     sim = r.sim
-    """The one-screen summary of a run: motion, slip, energy, a line per wheel, speed."""
-    ch = trace.channels
-    t, p = ch["time"], ch["base_position"]
-    path = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))) if len(t) > 1 else 0.0
-    net = p[-1] - p[0]
-    late = t >= t[0] + 0.1 * (t[-1] - t[0])  # skip the settling at the start
-    on = ch["wheel_in_contact"] & late[:, None]
-    mean_slip = float(ch["wheel_slip"][on].mean()) if on.any() else float("nan")
-    rows_work = _row_work(trace, sim)
+    path = st.path
+    net = st.p_last - st.p_first
     sim_time = scn.n_steps * sim.h
     soil = scn.soil.soil.name if scn.soil.soil else "none"
     lines = [f"{scn.name}: law {scn.law.name}, soil {soil}, terrain {scn.terrain.kind}, "
@@ -140,12 +179,12 @@ def _summary(scn, r, trace, wall: float, out: str | None, warm: float = 0.0) -> 
              f"  distance      {path:.3f} m along the path (net Δx {net[0]:+.3f} m, "
              f"Δy {net[1]:+.3f} m, Δz {net[2]:+.3f} m)",
              f"  mean speed    {path / max(sim_time, 1e-12):.4f} m/s",
-             f"  mean slip     {mean_slip:+.3f} (wheels in contact, after the first 10 %)",
-             f"  energy used   {trace.energy_J + rows_work:.2f} J (actuators {trace.energy_J:.2f} J, "
-             f"prescribed motions {rows_work:.2f} J)"]
-    lines += _wheel_lines(trace, late)
+             f"  mean slip     {st.mean_slip:+.3f} (wheels in contact, after the first 10 %)",
+             f"  energy used   {st.energy_J + st.row_work_J:.2f} J (actuators {st.energy_J:.2f} J, "
+             f"prescribed motions {st.row_work_J:.2f} J)"]
+    lines += _wheel_lines(st)
     if r.rig is not None:
-        lines.append(_rig_line(trace, r.rig))
+        lines.append(_rig_line(st, r.rig))
     rtf = sim_time / wall if wall > 0 else float("inf")
     lines.append(f"  wall time     {wall:.2f} s, real-time factor {rtf:.2f}")
     if warm > 1.0:
@@ -156,43 +195,34 @@ def _summary(scn, r, trace, wall: float, out: str | None, warm: float = 0.0) -> 
     return "\n".join(lines)
 
 
-def _wheel_lines(trace, late: np.ndarray) -> list[str]:
-    ch = trace.channels
+def _wheel_lines(st) -> list[str]:
     out = [f"  {'wheel':<24}{'max sinkage':>14}{'mean slip':>11}{'mean F_t':>10}{'mean F_n':>10}"
            f"{'mean torque':>13}"]
-    for i, name in enumerate(trace.wheel_names):
-        out.append(f"  {name:<24}{ch['wheel_sinkage'][:, i].max() * 1e3:>11.2f} mm"
-                   f"{ch['wheel_slip'][late, i].mean():>+11.3f}"
-                   f"{ch['wheel_force'][late, i, 0].mean():>8.1f} N"
-                   f"{ch['wheel_force'][late, i, 2].mean():>8.1f} N"
-                   f"{ch['wheel_torque'][late, i].mean():>9.2f} N·m")
+    slip, Ft, Fn, tq = (st.late_mean(k) for k in ("slip", "F_t", "F_n", "torque"))
+    for i, name in enumerate(st.wheel_names):
+        out.append(f"  {name:<24}{st.max_sinkage[i] * 1e3:>11.2f} mm{slip[i]:>+11.3f}"
+                   f"{Ft[i]:>8.1f} N{Fn[i]:>8.1f} N{tq[i]:>9.2f} N·m")
     return out
 
 
-def _rig_line(trace, rig) -> str:
+def _rig_line(st, rig) -> str:
     """Drawbar pull and torque as the rig measures them (constraint multipliers, DESIGN §4)."""
-    t, rows, F = trace["time"], trace.row_names, trace["row_force"]
-    last = t >= t[0] + 0.75 * (t[-1] - t[0])
-    dp = -F[last, rows.index(f"velocity:{rig['carriage_joint']}")].mean()
-    tq = F[last, rows.index(f"velocity:{rig['wheel_joint']}")].mean()
+    dp = -st.rig_mean(f"velocity:{rig['carriage_joint']}")
+    tq = st.rig_mean(f"velocity:{rig['wheel_joint']}")
     return (f"  test bed      slip {rig['slip']:g}, load {rig['load_N']:.1f} N: drawbar pull "
             f"{dp:.2f} N, torque {tq:.3f} N·m (mean of the last 25 %)")
 
 
-def _check_forces(scn, sim, trace) -> None:
+def _check_forces(scn, sim, st) -> None:
     """Forces far beyond the rover's weight: a blow-up the velocity check did not catch."""
     from .simulator import SimulationDiverged
-    from .testbed import excess_message, first_excess, force_limit
+    from .testbed import excess_message, force_limit
 
-    limit = force_limit(sim)
-    for key in ("wheel_force", "row_force", "joint_effort"):
-        a = trace[key]
-        i = first_excess(a, limit) if a.size else None
-        if i is not None:
-            t = float(trace["time"][i])
-            exc = SimulationDiverged(int(round(t / sim.h)), t,
-                                     excess_message(key.replace("_", " "), float(np.abs(a[i]).max()), limit))
-            raise _diverged(scn, exc)
+    if st.excess is not None:
+        what, t, value = st.excess
+        exc = SimulationDiverged(int(round(t / sim.h)), t,
+                                 excess_message(what, value, force_limit(sim)))
+        raise _diverged(scn, exc)
 
 
 def _diverged(scn, exc) -> Exception:
@@ -253,9 +283,27 @@ def _vec_text(v) -> str:
     return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
 
 
+def _check_trace_size(scn, r) -> None:
+    """Refuse, before the run, a trace that would not fit ``record.max_bytes`` in memory."""
+    from .run import record_bytes, trace_bytes
+    from .scenario import ScenarioError
+
+    size, limit = trace_bytes(r), scn.record.max_bytes
+    if size <= limit:
+        return
+    m = int(limit // record_bytes(r.sim))  # records that fit; n_steps // e + 1 <= m  <=>  e > n_steps / m
+    hint = (f"record.every = {r.n_steps // m + 1} (record.dt = {(r.n_steps // m + 1) * r.h:g} s) "
+            "fits" if m >= 2 else "no record.every fits")
+    raise ScenarioError(scn.file, "record", f"the trace would hold {size / 1e9:.3g} GB in memory "
+                        f"({r.n_steps // r.record_every + 1} samples every {r.record_every} steps), "
+                        f"above record.max_bytes = {limit:.3g} bytes; {hint}, or raise "
+                        "record.max_bytes, or run with --no-trace")
+
+
 def cmd_run(args) -> int:
     from .plausibility import Plausibility
-    from .run import Progress, TraceRecorder, run
+    from .run import Progress, RunStats, TraceRecorder, run
+    from .testbed import force_limit
     from .scenario import build, load_scenario
     from .simulator import SimulationDiverged
     from .trace import run_meta, write_trace
@@ -264,29 +312,34 @@ def cmd_run(args) -> int:
     r = build(scn)
     sim, q0 = r.sim, r.q0
     out = None if args.no_trace else (args.output or f"{scn.name}.npz")
+    _check_outputs((out, "-o"), inputs=[args.scenario])
+    if out:
+        _check_trace_size(scn, r)
+    _warn_implausible(scn, sim.model)
     print("\n".join(_rover_lines(r)))
     warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
-    rec = TraceRecorder()
+    stats = RunStats(force_limit(sim))
+    rec = TraceRecorder() if out else None  # --no-trace holds no trace: the summary streams
     plaus = Plausibility()  # its lines are printed once the run has ended well: an error stays one line
     t0 = time.perf_counter()
     try:
-        run(r, [rec, plaus] + ([Progress(cb)] if cb is not None else []))
+        run(r, [stats, plaus] + ([rec] if rec else []) + ([Progress(cb)] if cb is not None else []))
     except SimulationDiverged as exc:
         raise _diverged(scn, exc) from None
     finally:
         close()
     wall = time.perf_counter() - t0
-    trace = rec.result()
-    _check_forces(scn, sim, trace)
+    _check_forces(scn, sim, stats)
     for w in plaus.warnings:
         _warn(w["message"])
     if out:
+        trace = rec.result()
         channels = dict(trace.channels)
         channels["wheel_names"] = np.array(trace.wheel_names)
         channels.update(_terrain_sample(scn, sim, q0, channels))
         write_trace(out, channels, run_meta(scn, r, trace, plaus.warnings))
-    print(_summary(scn, r, trace, wall, out, warm))
+    print(_summary(scn, r, stats, wall, out, warm))
     n = plaus.count()
     print(f"  warnings      {n}" + (" (on stderr; in the trace's meta[\"warnings\"])" if n else ""))
     return 0
@@ -325,16 +378,23 @@ def cmd_sweep(args) -> int:
     from .scenario import load_scenario
     from .testbed import EXTRA_COLUMNS, plot_sweep, sweep
 
+    from .fileio import all_or_nothing
+
     scn = load_scenario(args.scenario, args.set or (), args.law)
     slips = _floats(args.slips, "--slips")
+    _check_outputs((args.output, "-o"), (args.plot, "--plot"), inputs=[args.scenario])
+    from .scenario import build_model
+
+    _warn_implausible(scn, build_model(scn))
     jobs = (os.cpu_count() or 1) if args.jobs == 0 else args.jobs
     try:
         rows = sweep(scn, slips, jobs, on_row=_row_note)
     except SimulationDiverged as exc:
         raise _diverged(scn, exc) from None
-    if args.plot:
-        plot_sweep(rows, args.plot, f"{scn.name}: {scn.law.name}")
-    _print_rows(rows, "dynamic test bed", args.output, EXTRA_COLUMNS)
+    with all_or_nothing():  # the CSV and the PNG appear together or not at all
+        if args.plot:
+            plot_sweep(rows, args.plot, f"{scn.name}: {scn.law.name}")
+        _print_rows(rows, "dynamic test bed", args.output, EXTRA_COLUMNS)
     return 0
 
 
@@ -345,8 +405,12 @@ def _soil_table(text: str) -> dict[str, Any]:
     if text in PRESETS:
         return {"preset": text}
     if text.endswith(".toml") or os.path.sep in text or os.path.exists(text):
-        if not os.path.isfile(text):
-            raise CliError(f"--soil: {text}: soil file not found")
+        from .fileio import InputError, max_bytes, read_text
+
+        try:
+            read_text(text, "soil file", max_bytes("soil"))
+        except InputError as exc:
+            raise CliError(f"--soil: {exc}") from None
         load_soil_file(text)  # its own errors name the file and the key
         return {"file": os.path.abspath(text)}
     raise CliError(f"--soil: unknown soil preset {text!r} (presets: {', '.join(sorted(PRESETS))}; "
@@ -361,6 +425,7 @@ def cmd_wheel(args) -> int:
     from .testbed import wheel_scenario, wheel_table
 
     slips = _floats(args.slip, "--slip")
+    _check_outputs((args.output, "-o"))
     try:
         get_law(args.law)
     except Exception as exc:
@@ -373,6 +438,11 @@ def cmd_wheel(args) -> int:
                              params, args.gravity, args.dt, args.max_time)
     except ScenarioError as exc:  # name the option, not the synthetic scenario
         raise CliError(f"{_option_of(exc.field)}: {exc.problem}") from None
+    from .scenario import implausible
+
+    text = implausible(scn, None).replace("sim.gravity", "--gravity")
+    if text:
+        print(f"rover-sim: warning: wheel: {text}", file=sys.stderr)
     try:
         rows, how = wheel_table(scn, slips, args.jobs)
     except SimulationDiverged as exc:
@@ -387,7 +457,8 @@ def _option_of(field: str) -> str:
     if field.startswith("contact.params."):
         return f"--param {field[len('contact.params.'):]}"
     return {"contact.law": "--law", "model.wheel_radius": "--radius",
-            "model.wheel_width": "--width", "testbed.load_N": "--load"}.get(
+            "model.wheel_width": "--width", "testbed.load_N": "--load", "sim.gravity": "--gravity",
+            "sim.dt": "--dt", "sim.duration": "--max-time", "testbed.max_time": "--max-time"}.get(
         field, "--soil" if field.startswith("soil") else field)
 
 
@@ -399,6 +470,7 @@ def cmd_check(args) -> int:
     scn = load_scenario(args.scenario, args.set or (), args.law)
     r = build(scn)
     sim = r.sim
+    _warn_implausible(scn, sim.model)
     sim.step(sim.create_data(), r.q0, r.v0, 0.0, None)  # the law and the step run on this model
     m = sim.model
     soil = scn.soil.soil
@@ -435,6 +507,7 @@ def cmd_plot(args) -> int:
     from .plotting import plot_trace
     from .trace import read_trace
 
+    _check_outputs((args.output, "-o"), inputs=[args.trace])
     plot_trace(read_trace(args.trace), args.output)
     print(f"rover-sim: plot -> {args.output}", file=sys.stderr)
     return 0
@@ -443,6 +516,7 @@ def cmd_plot(args) -> int:
 def cmd_play(args) -> int:
     from .trace import read_trace
 
+    _check_outputs((args.html, "--html"), inputs=[args.trace])
     read_trace(args.trace)  # a bad trace fails here with one line, before any server starts
     try:
         from . import playback
@@ -461,7 +535,14 @@ def cmd_play(args) -> int:
 def cmd_compare(args) -> int:
     from .testing import compare_command
 
-    return compare_command(args.obtained, args.expected, args.tol or ())
+    try:
+        return compare_command(args.obtained, args.expected, args.tol or ())
+    except _bad_input():
+        raise
+    except Exception as exc:  # noqa: BLE001 - exit 1 means "differences found": never a crash
+        text = " ".join(str(exc).split())[:200]
+        raise CliError(f"compare: {args.obtained} and {args.expected} cannot be compared "
+                       f"({type(exc).__name__}: {text})") from None
 
 
 def cmd_laws(args) -> int:
@@ -519,11 +600,20 @@ def _scenario_opts(p: argparse.ArgumentParser) -> None:
                         "(repeatable; VALUE is a TOML literal or else a string)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line on stderr and exit 2, like every other bad input."""
+
+    def error(self, message: str):
+        cmd = self.prog[len("rover-sim"):].strip()
+        self.exit(2, f"rover-sim: {cmd + ': ' if cmd else ''}{' '.join(message.split())} "
+                     f"(see {self.prog} --help)\n")
+
+
 def make_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="rover-sim", description="Multibody simulator for wheeled rovers on soft soil.",
-        epilog="Exit codes: 0 ok, 1 compare: outside tolerance, 2 bad input or a diverged run, "
-               "130 interrupted.")
+        epilog="Exit codes: 0 ok, 1 compare: outside tolerance (or an internal error), 2 bad "
+               "input or a diverged run, 130 interrupted (SIGINT), 143 terminated (SIGTERM).")
     ap.add_argument("--version", action="version",
                     version=f"rover-sim {__version__} (numpy {np.__version__})")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
@@ -546,7 +636,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="comma-separated slip ratios in [-1, 1] (default: %(default)s)")
     p.add_argument("-o", "--output", metavar="OUT.csv", help="CSV file (default: stdout)")
     p.add_argument("--plot", metavar="OUT.png", help="also plot drawbar pull, torque, sinkage")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
+    p.add_argument("--jobs", type=_jobs, default=1, metavar="N",
                    help="processes (0: one per CPU; default 1)")
     p.set_defaults(func=cmd_sweep)
 
@@ -561,10 +651,11 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--load", type=_positive, required=True, metavar="W", help="wheel load [N]")
     p.add_argument("--slip", required=True, metavar="S[,S...]", help="slip ratio(s) in [-1, 1]")
     p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a law parameter (repeatable)")
-    p.add_argument("--gravity", type=float, default=9.81, help="m/s² (dynamic test bed, bulldozing)")
+    p.add_argument("--gravity", type=_finite_nonneg, default=9.81,
+                   help="m/s² (dynamic test bed, bulldozing)")
     p.add_argument("--dt", type=_positive, default=1e-3, help="s, dynamic test bed step")
     p.add_argument("--max-time", type=_positive, default=20.0, help="s, dynamic test bed limit")
-    p.add_argument("--jobs", type=int, default=1, metavar="N", help="processes (dynamic test bed)")
+    p.add_argument("--jobs", type=_jobs, default=1, metavar="N", help="processes (dynamic test bed)")
     p.add_argument("-o", "--output", metavar="OUT.csv", help="CSV file instead of stdout")
     p.set_defaults(func=cmd_wheel)
 
@@ -614,23 +705,57 @@ def _dispatch(args) -> int:
     except bad as exc:
         print(f"rover-sim: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise
+    except MemoryError:
+        print("rover-sim: out of memory (a smaller sim.duration, a larger record.every, or "
+              "smaller input files)", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - a bug: one line, never a traceback
+        text = " ".join(str(exc).split())[:300]
+        print(f"rover-sim: internal error: {type(exc).__name__}: {text} (please report it, with "
+              "the command line)", file=sys.stderr)
+        return 1
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+def _sigterm_handler():
+    """Install the SIGTERM handler (main thread only); returns what to restore, or None."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The ``rover-sim`` command; returns the exit code (0, 2 or 130)."""
+    """The ``rover-sim`` command; returns the exit code (0, 1, 2, 130 or 143)."""
+    import signal
+
     parser = make_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, usage errors (argparse prints them)
         return int(exc.code or 0)
+    previous = _sigterm_handler()
     try:
         return _dispatch(args)
+    except Terminated:  # unwound like Ctrl-C: temporary files removed, workers stopped
+        print("rover-sim: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:  # every output is written atomically: nothing partial is left
         print("rover-sim: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # `rover-sim soils | head`
         sys.stderr.close()
         return 0
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -47,7 +47,7 @@ from urllib.parse import unquote, urlsplit
 
 import numpy as np
 
-MAX_BYTES = 64 * 1024 * 1024   # a robot description larger than this is not one
+NOISE_BYTES = 65536   # of the C++ parser's stderr kept for the one error line
 TRIANGLE_RTOL = 1e-4           # of tr I: slack for inertias printed to a few digits
 ANCESTOR_LEVELS = 8            # how far up package:// looks
 
@@ -102,7 +102,7 @@ def captured_stderr() -> Iterator[io.StringIO]:
             os.dup2(fd2, 2)
             os.close(fd2)
             tmp.seek(0)
-            buf.write(tmp.read(MAX_BYTES).decode("utf-8", "replace"))
+            buf.write(tmp.read(NOISE_BYTES).decode("utf-8", "replace"))
 
 
 def noise_line(text: str) -> str:
@@ -214,22 +214,15 @@ def resolve_file(uri: str, base_dir: str, packages: Mapping[str, str] | None = N
 
 # ---------------------------------------------------------------------------------- read
 def _read_text(path: str, what: str) -> str:
-    if not os.path.exists(path):
-        raise UrdfInputError(f"{path}: {what}: file not found")
-    if not os.path.isfile(path):
-        raise UrdfInputError(f"{path}: {what}: not a regular file")
+    """The file's text through the project's one bounded reader (a regular file, size-capped,
+    UTF-8), its refusal as a UrdfInputError."""
+    from .fileio import InputError, max_bytes, read_text
+
     try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_BYTES + 1)
-    except OSError as exc:
-        raise UrdfInputError(f"{path}: {what}: cannot read ({exc.strerror or exc})") from None
-    if len(data) > MAX_BYTES:
-        raise UrdfInputError(f"{path}: {what}: larger than {MAX_BYTES // 2**20} MiB: not a robot "
-                             "description")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise UrdfInputError(f"{path}: {what}: not UTF-8 text (byte {exc.start})") from None
+        return read_text(path, what, max_bytes("urdf"))
+    except InputError as exc:
+        problem = "file not found" if exc.problem == "not found" else exc.problem
+        raise UrdfInputError(f"{path}: {what}: {problem}") from None
 
 
 def is_xacro(path: str, text: str) -> bool:

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from contact_laws import available_laws
+from rover_sim.fileio import TMP_MARK
 from rover_sim.cli import main
 from rover_sim.testbed import read_csv
 from rover_sim.trace import read_trace
@@ -46,7 +47,7 @@ def _env():
 def _leftovers(d: pathlib.Path) -> list[str]:
     """Files other than the inputs we put there (temporary files included)."""
     return sorted(p.name for p in d.iterdir() if p.suffix in (".npz", ".csv", ".png", ".html")
-                  or p.name.startswith(".tmp-"))
+                  or TMP_MARK in p.name)
 
 
 # --------------------------------------------------------------------- every scenario, every law

@@ -323,7 +323,7 @@ def test_parser_errors_are_one_line_in_a_real_process(tmp_path, text, words):
 def test_not_a_regular_file(tmp_path):
     d = tmp_path / "dir.urdf"
     d.mkdir()
-    with pytest.raises(ModelError, match="not a regular file"):
+    with pytest.raises(ModelError, match="is a directory, not a file"):
         load_rover(d)
     with pytest.raises(ModelError, match="not found"):
         load_rover(tmp_path / "missing.urdf")
