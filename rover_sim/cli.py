@@ -93,12 +93,14 @@ def _finite_nonneg(text: str) -> float:
     return x
 
 
-def _warn_implausible(scn, model) -> None:
+def _warn_implausible(scn, model) -> list[str]:
+    """Print the scenario's start-time warning now (before a long run), and return it."""
     from .scenario import implausible
 
     text = implausible(scn, model)
     if text:
         _warn(f"{scn.file}: {text}")
+    return [f"{scn.file}: {text}"] if text else []
 
 
 def _floats(text: str, option: str) -> list[float]:
@@ -315,13 +317,13 @@ def cmd_run(args) -> int:
     _check_outputs((out, "-o"), inputs=[args.scenario])
     if out:
         _check_trace_size(scn, r)
-    _warn_implausible(scn, sim.model)
+    given = _warn_implausible(scn, sim.model)
     print("\n".join(_rover_lines(r)))
     warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
     stats = RunStats(force_limit(sim))
     rec = TraceRecorder() if out else None  # --no-trace holds no trace: the summary streams
-    plaus = Plausibility()  # its lines are printed once the run has ended well: an error stays one line
+    plaus = Plausibility(given=given)  # its lines are printed once the run has ended well: an error stays one line
     t0 = time.perf_counter()
     try:
         run(r, [stats, plaus] + ([rec] if rec else []) + ([Progress(cb)] if cb is not None else []))
@@ -332,7 +334,8 @@ def cmd_run(args) -> int:
     wall = time.perf_counter() - t0
     _check_forces(scn, sim, stats)
     for w in plaus.warnings:
-        _warn(w["message"])
+        if w["kind"] != "scenario":  # printed before the run
+            _warn(w["message"])
     if out:
         trace = rec.result()
         channels = dict(trace.channels)

@@ -26,7 +26,7 @@ candidates, ignored mimics) are carried along under kind ``model``.  ``warnings`
 from __future__ import annotations
 
 import os
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -118,9 +118,11 @@ class Plausibility:
     message}``: ``t`` and ``first_value`` at the first occurrence, ``value`` the worst of the run
     (m of depth or sinkage, rad or m past a limit); None for the model's load-time warnings."""
 
-    def __init__(self, every: int | None = None, emit: Callable[[str], None] | None = None):
+    def __init__(self, every: int | None = None, emit: Callable[[str], None] | None = None,
+                 given: Sequence[str] = ()):
         self.every = every
         self.emit = emit
+        self.given = tuple(given)   # the scenario's start-time warnings (scenario.implausible)
         self.warnings: list[dict[str, Any]] = []
         self._seen: dict[tuple[str, str], dict[str, Any]] = {}
 
@@ -145,10 +147,12 @@ class Plausibility:
         self._terrain = sim.terrain
         for line in getattr(m, "warnings", ()):
             self._add("model", "", None, None, line)  # JSON null: not a time of the run
+        for line in self.given:
+            self._add("scenario", "", None, None, line)
 
     def _add(self, kind: str, subject: str, t: float, value: float, message: str) -> None:
         key = (kind, subject)
-        if kind != "model" and key in self._seen:
+        if kind not in ("model", "scenario") and key in self._seen:
             rec = self._seen[key]
             if value > rec["value"]:
                 rec["value"] = value

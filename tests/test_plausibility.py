@@ -191,7 +191,8 @@ def test_cli_prints_counts_and_stores_the_warnings(tmp_path, capsys):
     meta = read_trace(out)["meta"]
     kinds = sorted(w["kind"] for w in meta["warnings"])
     assert len(lines) == len(kinds) and all(ln.startswith("rover-sim: warning: ") for ln in lines)
-    assert kinds == ["chassis"] + ["sinkage"] * 4   # 0.3 m into the ground, no contact forces
+    # 0.3 m into the ground, no contact forces; the start-time check names initial.sink > r
+    assert kinds == ["chassis", "scenario"] + ["sinkage"] * 4
     assert f"  warnings      {len(kinds)} " in stdout
     with np.load(out) as z:  # plain JSON: no NaN or Infinity anywhere in the meta
         json.loads(str(z["meta"]), parse_constant=lambda c: pytest.fail(f"meta holds {c}"))
