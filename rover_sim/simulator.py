@@ -45,6 +45,7 @@ from contact_laws.base import (MODE_DYNAMICS, MODE_ROWS, ContactLaw, ContactProb
 
 from . import step as S
 from .actuation import Actuation, JointCommand
+from .body_contact import BodyContactParams, Extras, body_anchors
 from .contact import ContactState, WheelContact
 from .model import RoverModel
 from .terrain import Terrain
@@ -113,6 +114,13 @@ class SimData:
             setattr(self, name, self.wf[o:o + n].reshape(shape))
             o += n
         self.wb = np.zeros(12 * nw, dtype=np.bool_)
+        # joint limits, friction and body contacts (rover_sim.body_contact): workspace, the terrain
+        # under each body point, and the body points' stick anchors (state, double-buffered)
+        ex = sim.extras
+        self.xw = np.zeros(ex.n_work)
+        self.nH = np.zeros((ex.n_pts, 4))
+        self.bst = np.zeros((ex.n_pts, 4))
+        self.bst_next = np.zeros((ex.n_pts, 4))
         self.mask, self.uni = self.wb[:6 * nw].reshape(nw, 6), self.wb[6 * nw:].reshape(nw, 6)
         self.q, self.v = m.neutral(), np.zeros(nv)
         self.q_prev, self.v_prev = self.q.copy(), self.v.copy()
@@ -140,6 +148,7 @@ class SimData:
         self.t = self.t_prev = self.t0 = float(t)
         self.k = 0
         self.state = self.state_prev = state
+        self.bst[:] = 0.0
 
 
 class Simulator:
@@ -147,7 +156,8 @@ class Simulator:
 
     def __init__(self, model: RoverModel, terrain: Terrain, law: ContactLaw,
                  commands: Sequence[JointCommand] = (), h: float = 1e-3, gravity: float = 9.81,
-                 baumgarte: float = 0.2, v_max: float = 1e3):
+                 baumgarte: float = 0.2, v_max: float = 1e3, joint_modes=None,
+                 body_contact: BodyContactParams | None | bool = None):
         # a private copy of the Pinocchio model: gravity is the simulator's, and the caller's
         # RoverModel stays constant (two simulators with different gravity may share it)
         model = dataclasses.replace(model, pin_model=pin.Model(model.pin_model))
@@ -161,6 +171,20 @@ class Simulator:
         self.commands = self.actuation.commands
         self.row_names = self.actuation.row_names
         self._A_J = np.ascontiguousarray(self.actuation.A_J)
+        # joints whose URDF limits, damping and friction the step applies: every 1-dof joint but
+        # those a scenario calls "free" and those a hold or velocity row already prescribes
+        modes = dict(joint_modes or {})
+        prescribed = {j for c in self.commands if c.kind in ("hold", "velocity") for j in c.joints}
+        self.joint_modes = {j: ("held" if j in prescribed else modes.get(j, "passive"))
+                            for j in model.joint_index if j != "root_joint"}
+        passive = {j: m == "passive" for j, m in self.joint_modes.items()}
+        bc = BodyContactParams() if body_contact in (None, True) else body_contact
+        self.body_params = bc if body_contact is not False else None
+        from .terrain import Flat, Slope
+        plane = type(terrain) in (Flat, Slope)
+        self.extras = Extras(model, passive, bc, terrain, plane, self.baumgarte,
+                             body_contact is not False)
+        self._xi, self._xf = self.extras.xi, self.extras.xf
         # wheel i's rows of A_w vanish outside the columns that support it: (count, columns)
         self._sup = np.zeros((self.nw, 1 + model.nv), dtype=np.int64)
         for i in range(self.nw):
@@ -238,10 +262,12 @@ class Simulator:
         if self._fused is not None and isinstance(data.state, np.ndarray):
             kern = self.kernel
             st_next = data.next_state_buffer()
+            self._body_surface(data, q)
             status, vmax, power, err = self._fused(
                 q, v, data.M, data.nle, data.J, cmd_val, cmd_rate, self._ti, self._tf, n_w, H_w,
                 self._ci, self._cf, kern.prm, kern.tab, data.state, st_next, data.raw, data.wf,
-                data.wb, q_next, v_next)
+                data.wb, q_next, v_next, data.nH, self._xi, self._xf, data.bst, data.bst_next,
+                data.xw)
             if status == 11:         # the law's own solve was singular (status 10 + 1)
                 status = 1
             elif status >= 10:
@@ -257,6 +283,7 @@ class Simulator:
             raise ValueError(f"contact: q does not match Pinocchio's data (off by {err:.1e})")
         data.q_prev, data.v_prev, data.q, data.v = q, v, q_next, v_next
         data.state_prev, data.state = data.state, st_next
+        data.bst, data.bst_next = data.bst_next, data.bst
         data.t_prev = t
         data.k += 1
         data.t = data.t0 + data.k * h    # no accumulated round-off
@@ -276,6 +303,7 @@ class Simulator:
             err = 0.0
             S.actuate(q, v, cmd_val, cmd_rate, h, self.baumgarte, self.actuation.ops,
                       self.actuation.vals, data.f, data.D, data.b_J)
+        S._bc.damp(v, self._xi, self._xf, data.f, data.D)
         cd = data.contact
         dyn = _Dynamics(self, data, v) if self.mode == MODE_DYNAMICS else None
         problem = self.problem(cd, t, dyn)
@@ -293,18 +321,38 @@ class Simulator:
             mask, target, uni = data.mask, data.target, data.uni
         Lr = dyn.Lr if (dyn is not None and dyn.built and not use_G) else _NO_FACTOR
         jt = self._jt if self._jt is not None else _NO_JT
+        self._body_surface(data, q)
+        if S._bc.extras_stage(q, v, data.M, data.nle, data.f, data.D, h, cd.A_w, lam, G, use_G,
+                              self._sup, self._A_J, data.b_J, data.J, data.nH, self._xi,
+                              self._xf, data.bst, data.xw) != 0:
+            return 1, 0.0, 0.0, err, None
+        S._bc.add_impulse(data.f, data.xw, h, self.model.nv)
         status, vmax, power = S.solve_update(
             rows is not None, data.M, data.nle, data.f, data.D, h, cd.A_w, cd.u_c, lam, G, use_G,
             self._sup, self._A_J, data.b_J, v, Lr, mask, target, uni, jt, q, v_next, data.hv,
             data.mu, data.mu_w, data.u_next, data.lam_out, data.tau, q_next)
         if status == 0 and self._jt is None:
             q_next[:] = pin.integrate(self.model.pin_model, q, data.hv)
+        if status == 0:
+            power = S._bc.extras_finish(v_next, h, self._xi, self._xf, data.xw, data.bst,
+                                        data.bst_next, data.tau, power)
         data.lam[:] = lam
         st_next = self.law.advance(problem, state, data.u_next, data.lam_out) if status == 0 else None
         if st_next is not None and self._fused is not None:   # ready now: the fused step next
             packed = self.law.pack_state(st_next, self.nw)
             st_next = st_next if packed is None else packed
         return status, vmax, power, err, st_next
+
+    def _body_surface(self, data: SimData, q: np.ndarray) -> None:
+        """Terrain normal and height under each body point's anchor (terrains that are not a
+        plane are asked in Python, as for the wheels)."""
+        ex = self.extras
+        if ex.n_pts and not ex.plane:
+            anchors = np.empty((ex.n_pts, 3))
+            body_anchors(q, self._xi, self._xf, anchors)
+            x, y = anchors[:, 0], anchors[:, 1]
+            data.nH[:, :3] = self.terrain.normal(x, y)
+            data.nH[:, 3] = self.terrain.height(x, y)
 
     def problem(self, cs: ContactState, t: float, dyn=None) -> ContactProblem:
         """The law's view of one step (the generic path and the law-recording observer)."""

@@ -635,10 +635,12 @@ def _unpack(ci, cf, wf, wb):
 
 
 def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, tab, st, st_next,
-           raw, wf, wb, q_next, v_next):
-    """One whole step of a built-in law: :func:`contact_actuate`, the Delassus operator if the
-    law asks for it (:func:`dyn_build`), the law's kernel, :func:`solve_update`, the law's state
-    update.  Returns ``(status, max |v_{k+1}|, τ·v_{k+1}, q-check residual)``; status 0 ok,
+           raw, wf, wb, q_next, v_next, nH, xi, xf, bst, bst_next, xw):
+    """One whole step of a built-in law: :func:`contact_actuate`, the joint damping
+    (:func:`rover_sim.body_contact.damp`), the Delassus operator if the law asks for it
+    (:func:`dyn_build`), the law's kernel, the joint limits, joint friction and body contacts
+    (:func:`rover_sim.body_contact.extras_stage`: their impulse joins f), :func:`solve_update`,
+    the law's state update and the body contacts' (:func:`~rover_sim.body_contact.extras_finish`).  Returns ``(status, max |v_{k+1}|, τ·v_{k+1}, q-check residual)``; status 0 ok,
     1 singular, 4 contradictory rows, 10 + the law's own nonzero status.
 
     A template, not a kernel: :func:`_specialise` makes one copy per law whose globals
@@ -649,6 +651,7 @@ def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, ta
      target, uni, hv, tau, mu, mu_w, u_next, lam_out) = _unpack(ci, cf, wf, wb)
     err = contact_actuate(q, v, J, cmd_val, cmd_rate, h, alpha, ti, tf, n_w, H_w, plane, ops,
                           vals, raw, f, D, b_J)
+    DAMP(v, xi, xf, f, D)
     nw, nv = ti[0, 1], J.shape[1]
     out, inc = _buffers(raw, nw, nv)
     o_u, o_R, o_O, o_C, o_S, _ = _offsets_jit(nw, nv)
@@ -661,12 +664,17 @@ def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, ta
                  uni)
     if s != 0:
         return 10 + s, 0.0, 0.0, err
+    if EXTRAS_STAGE(q, v, M, nle, f, D, h, A_w, lam, G, USE_G, sup, A_J, b_J, J, nH, xi, xf, bst,
+                    xw) != 0:
+        return 1, 0.0, 0.0, err
+    ADD_IMPULSE(f, xw, h, nv)
     status, vmax, power = SOLVE(M, nle, f, D, h, A_w, u_c, lam, G, USE_G, sup, A_J, b_J, v, Lr,
                                 mask, target, uni, v_next, hv, mu, mu_w, u_next, lam_out, tau)
     if status != 0:
         return status, vmax, power, err
     integrate_q(q, hv, jt, q_next)
     LAW_ADVANCE(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_out, st, st_next)
+    power = EXTRAS_FINISH(v_next, h, xi, xf, xw, bst, bst_next, tau, power)
     return 0, vmax, power, err
 
 
@@ -700,12 +708,15 @@ from contact_laws import bekker as _bekker  # noqa: E402
 from contact_laws import elastoplastic as _elastoplastic  # noqa: E402
 from contact_laws import simple as _simple  # noqa: E402
 
+from . import body_contact as _bc  # noqa: E402  (joint limits, friction, damping, body contact)
+
 
 
 def _specialise(name: str, evaluate, advance, pre, solve, use_G: bool):
     """:func:`_fused` for one law, compiled (and cached under its own name)."""
     g = dict(globals(), LAW_EVALUATE=evaluate, LAW_ADVANCE=advance, PRE=pre, SOLVE=solve,
-             USE_G=use_G)
+             USE_G=use_G, DAMP=_bc.damp, EXTRAS_STAGE=_bc.extras_stage,
+             ADD_IMPULSE=_bc.add_impulse, EXTRAS_FINISH=_bc.extras_finish)
     fn = types.FunctionType(_fused.__code__, g, name)
     fn.__qualname__, fn.__module__, fn.__doc__ = name, __name__, _fused.__doc__
     return njit(fn)
