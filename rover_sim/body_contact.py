@@ -63,7 +63,6 @@ from contact_laws._linalg import factor, fsolve
 from contact_laws.simple import _coulomb_advance_kernel, _coulomb_iterate
 
 from ._fk import N_FLOAT, N_INT, KinematicChain, UnsupportedJoint, fk_placements
-from .step import _schur_solve, add_AwT_lam, add_G, assemble, small_solve
 
 JOINT_MODES = ("passive", "held", "free")
 # A limit row joins the solve when the gap is below this plus twice the step's travel (rad or m):
@@ -282,6 +281,27 @@ class Extras:
             np.array(vals, float), Dp, cf.reshape(-1), np.array(pts_f, float).reshape(-1)])
         self.n_work = work_size(nv, n_pts, n_box)
         self.active = bool(n_box or n_pts or np.any(Dp))
+
+    def workspace(self, xw):
+        """The views of a step's workspace (:func:`_wunpack`): p, depth, points, frames, forces
+        (t, l, n), A_C, box μ, flags."""
+        return _wunpack(xw, self.nv, self.n_pts, self.n_box)
+
+    def body_state(self, xw) -> tuple[np.ndarray, np.ndarray]:
+        """Per body: in contact (nb,) and the total contact force on it in world (nb, 3) [N], over
+        the step whose workspace is ``xw`` (for the trace)."""
+        _, depth, _, fr, frc, _, _, _ = self.workspace(xw)
+        nb = len(self.body_names)
+        inc = np.zeros(nb, dtype=bool)
+        F = np.zeros((nb, 3))
+        on = depth > 0.0
+        np.logical_or.at(inc, self.point_body[on], True)
+        np.add.at(F, self.point_body, np.einsum("iab,ib->ia", fr, frc))
+        return inc, F
+
+    def box_impulses(self, xw) -> np.ndarray:
+        """μ of every box row (n_box,) over the step (0 for rows not in the solve), N·s or N·m·s."""
+        return self.workspace(xw)[6].copy()
 
     def limit_of(self, name):
         pr = self.props.get(name)
@@ -725,3 +745,85 @@ def extras_finish(v_next, h, xi, xf, xw, bst, bst_next, tau, power):
                 bst_next[i, 2], bst_next[i, 3] = sdir[c, 0], sdir[c, 1]
             c += 1
     return power
+
+
+# ------------------------------------------------------------------------- reports of a run
+def joint_lines(sim) -> list[str]:
+    """One line per movable joint that is not a wheel: how the step treats it (``rover-sim run``)."""
+    m = sim.model
+    ex = sim.extras
+    wheels = {w.joint for w in m.wheels}
+    mimic = {mm.joint: mm.mimicked for mm in m.mimics}
+    driven = {}
+    for c in sim.commands:
+        for j in c.joints:
+            driven[j] = c.kind
+    out = []
+    for name, pr in ex.props.items():
+        if name in wheels:
+            continue
+        unit = "m" if pr["kind"] == "prismatic" else "rad"
+        mode = sim.joint_modes.get(name, "passive")
+        lim = pr["limits"]
+        what = []
+        if name in mimic:
+            what.append(f"mimics {mimic[name]} (a row)")
+        kind = driven.get(name)
+        if kind == "hold":
+            what.append("held at its initial position (a hold row)")
+        elif kind is not None:
+            what.append(f"driven by a {kind} command")
+        if mode == "passive":
+            what.append("limits " + (f"[{lim[0]:g}, {lim[1]:g}] {unit} enforced" if lim else "none"))
+            if pr["damping"] or pr["friction"]:
+                what.append(f"damping {pr['damping']:g}, friction {pr['friction']:g}")
+            if kind is None and name not in mimic:
+                what.insert(0, "passive (moves under the loads)")
+        elif mode == "free":
+            what.append("free (URDF limits, damping and friction ignored)")
+        out.append(f"  joint  {name:<24} {pr['kind']:<10} " + "; ".join(what))
+    return out
+
+
+def limit_warnings(sim, trace, fraction: float = 0.5, tol: float = 1e-3) -> list[str]:
+    """A joint whose position sits within ``tol`` (rad or m) of a limit in more than ``fraction``
+    of the recorded samples (a run that leans on a stop, not one that touches it)."""
+    q = trace.channels["q"]
+    out = []
+    if len(q) == 0:
+        return out
+    for name, pr in sim.extras.props.items():
+        lim = pr["limits"]
+        if lim is None or sim.joint_modes.get(name) != "passive":
+            continue
+        qj = q[:, pr["iq"]]
+        for side, val in (("lower", lim[0]), ("upper", lim[1])):
+            share = float(np.mean(np.abs(qj - val) <= tol))
+            if share > fraction:
+                out.append(f"joint '{name}' sat at its {side} limit {val:g} for {100 * share:.0f} % "
+                           "of the run")
+    return out
+
+
+def body_warnings(trace, fraction: float = 0.05) -> list[str]:
+    """A body other than a wheel touching the ground in more than ``fraction`` of the samples:
+    a belly high-centred, an arm dragging, a caster (expected)."""
+    ch = trace.channels
+    out = []
+    if "body_in_contact" not in ch or not len(ch["time"]):
+        return out
+    t = ch["time"]
+    for b, name in enumerate(trace.body_names):
+        on = ch["body_in_contact"][:, b]
+        share = float(on.mean())
+        if share > fraction:
+            k = int(np.argmax(on))
+            load = float(np.mean(np.linalg.norm(ch["body_force"][on, b], axis=1)))
+            out.append(f"body '{name}' touched the ground in {100 * share:.0f} % of the run (from "
+                       f"t = {t[k]:.2f} s, mean contact force {load:.1f} N)")
+    return out
+
+
+# The KKT pieces this stage shares with the step; imported last because rover_sim.step imports
+# this module at its end (either may be imported first).
+from .step import _schur_solve, add_AwT_lam, add_G, assemble, small_solve  # noqa: E402

@@ -239,9 +239,16 @@ def cmd_run(args) -> int:
     wall = time.perf_counter() - t0
     trace = rec.result()
     _check_forces(scn, sim, trace)
+    from .body_contact import body_warnings, joint_lines, limit_warnings
+    for line in joint_lines(sim):        # how each movable non-wheel joint was treated
+        print(line)
+    for w in limit_warnings(sim, trace) + body_warnings(trace):
+        print(f"rover-sim: warning: {w}", file=sys.stderr)
     if out:
         channels = dict(trace.channels)
         channels["wheel_names"] = np.array(trace.wheel_names)
+        if trace.body_names:
+            channels["body_names"] = np.array(trace.body_names)
         channels.update(_terrain_sample(scn, sim, q0, channels))
         write_trace(out, channels, run_meta(scn, r, trace))
     print(_summary(scn, r, trace, wall, out, warm))

@@ -84,6 +84,7 @@ class Trace:
     wheel_names: list[str]
     row_names: list[str]
     energy_J: float          # actuator work ∫ τ·v dt, positive part (energy drawn), J
+    body_names: list = field(default_factory=list)   # links with body contact (body_* channels)
 
     def __getitem__(self, key):
         return self.channels[key]
@@ -116,9 +117,15 @@ class TraceRecorder:
             "wheel_frame": np.empty((n, nw, 3, 3)), "wheel_contact_point": np.empty((n, nw, 3)),
             "joint_effort": np.empty((n, nv)), "row_force": np.empty((n, len(sim.row_names))),
         }
+        self._ex = sim.extras if sim.extras.body_names else None
+        if self._ex is not None:   # which bodies touch the ground (rover_sim.body_contact)
+            nb = len(self._ex.body_names)
+            self.ch["body_in_contact"] = np.zeros((n, nb), dtype=bool)
+            self.ch["body_force"] = np.zeros((n, nb, 3))
         self.i, self.energy, self._r = 0, 0.0, sim.contact.r
         self._floating, self._h = sim.model.floating, sim.h
-        self.trace = Trace(self.ch, [w.name for w in sim.model.wheels], list(sim.row_names), 0.0)
+        self.trace = Trace(self.ch, [w.name for w in sim.model.wheels], list(sim.row_names), 0.0,
+                           list(sim.extras.body_names))
 
     def after_step(self, r: Run, data: SimData) -> bool:
         k = data.k - 1
@@ -138,6 +145,8 @@ class TraceRecorder:
             ch["wheel_contact_point"][i] = cs.W_p_C
             ch["joint_effort"][i] = data.tau
             ch["row_force"][i] = data.mu / self._h
+            if self._ex is not None:
+                ch["body_in_contact"][i], ch["body_force"][i] = self._ex.body_state(data.xw)
             self.i += 1
             if self.i == self.n_rec:
                 return True
@@ -149,7 +158,7 @@ class TraceRecorder:
         """The trace of the records made (all of them when the run ended normally)."""
         tr = self.trace
         return Trace({k: v[:self.i] for k, v in self.ch.items()}, tr.wheel_names, tr.row_names,
-                     self.energy)
+                     self.energy, tr.body_names)
 
 
 @dataclass

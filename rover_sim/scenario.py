@@ -155,6 +155,16 @@ class ModelSpec:
                                          "collision cylinder along its axis)", kind="str_list")
     wheel_radius: float | None = key(None, "override every wheel's radius", "m", lo=0.0, lo_open=True)
     wheel_width: float | None = key(None, "override every wheel's width", "m", lo=0.0, lo_open=True)
+    joints: Mapping[str, str] = key({}, "per joint: passive (URDF limits, damping, friction; the "
+                                    "default) | held (at its initial position) | free (none of "
+                                    "them); steering joints no command names default to held",
+                                    kind="table")
+    body_contact: bool = key(True, "rigid contact of every non-wheel collision shape with the "
+                             "terrain", kind=bool)
+    body_mu: float = key(0.6, "Coulomb friction of body contacts", lo=0.0)
+    body_stiffness: float = key(1.0e7, "normal stiffness per body contact point", "N/m", lo=0.0,
+                                lo_open=True)
+    body_damping: float = key(1.0e4, "normal damping per body contact point", "N·s/m", lo=0.0)
 
 
 TERRAIN_KINDS = ("flat", "slope", "rough", "heightmap")
@@ -859,13 +869,32 @@ def build(scn: Scenario, slip: float | None = None):
                                 "driven by [testbed]")
         cmds += rig_cmds
         named.update(j for c in rig_cmds for j in c.joints)
-    free_steer = [j for j in joint_groups(model)["steering"] if j not in named]
-    for j in free_steer:  # steering not commanded: held at its initial angle
-        cmds.append(JointCommand("hold", (j,), Schedule.constant(scn.initial.joints.get(j, 0.0))))
+    modes = _joint_modes(scn, model)
+    steer = set(joint_groups(model)["steering"])
+    for j in model.joint_index:  # steering not commanded, and joints the scenario holds: held
+        held = modes.get(j, "held" if j in steer else "passive") == "held"
+        if held and j not in named and j != "root_joint":
+            cmds.append(JointCommand("hold", (j,), Schedule.constant(scn.initial.joints.get(j, 0.0))))
+    from .body_contact import BodyContactParams
+    ms = scn.model
     sim = Simulator(model, terrain, scn.law, cmds, h=scn.sim.dt, gravity=scn.sim.gravity,
-                    baumgarte=scn.sim.baumgarte, v_max=scn.sim.v_max)
+                    baumgarte=scn.sim.baumgarte, v_max=scn.sim.v_max, joint_modes=modes,
+                    body_contact=(BodyContactParams(ms.body_mu, ms.body_stiffness, ms.body_damping)
+                                  if ms.body_contact else False))
     q0, v0 = _initial_state(scn, model, terrain, rig)
     return Run(sim, q0, v0, scn.n_steps, scn.record_every, 0.0, tuple(cmds), rig, scn)
+
+
+def _joint_modes(scn: Scenario, model) -> dict[str, str]:
+    """``[model] joints``, checked: known joint names, modes passive | held | free."""
+    from .body_contact import JOINT_MODES
+    for j, mode in scn.model.joints.items():
+        if j not in model.joint_index or j == "root_joint":
+            raise ScenarioError(scn.file, f"model.joints.{j}", f"no such joint in {scn.model.urdf}")
+        if mode not in JOINT_MODES:
+            raise ScenarioError(scn.file, f"model.joints.{j}",
+                                f"unknown '{mode}' (one of {', '.join(JOINT_MODES)})")
+    return dict(scn.model.joints)
 
 
 # ---------------------------------------------------------------------------------- schema

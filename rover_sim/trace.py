@@ -11,7 +11,9 @@ Optional channels we add: ``wheel_in_contact`` (N, nw) bool, ``joint_effort`` (N
 ``wheel_frame`` (N, nw, 3, 3): columns t, l, n of each contact frame in world, ``wheel_contact_point``
 (N, nw, 3) [m]: the origin of C in world, ``terrain_x`` (nx,), ``terrain_y`` (ny,), ``terrain_z``
 (nx, ny) [m]: the surface sampled over the driven area, so that playback never needs to rebuild
-the terrain.
+the terrain.  ``body_names`` (nb,): the links with rigid body contact (rover_sim.body_contact),
+``body_in_contact`` (N, nb) bool: which of them touch the ground over each sample's step,
+``body_force`` (N, nb, 3) [N, world]: the total contact force on each.
 """
 from __future__ import annotations
 
