@@ -805,22 +805,36 @@ def limit_warnings(sim, trace, fraction: float = 0.5, tol: float = 1e-3) -> list
     return out
 
 
-def body_warnings(trace, fraction: float = 0.05) -> list[str]:
+def body_warnings(trace, sim=None, fraction: float = 0.05) -> list[str]:
     """A body other than a wheel touching the ground in more than ``fraction`` of the samples:
-    a belly high-centred, an arm dragging, a caster (expected)."""
+    a belly high-centred, an arm dragging (a body whose shapes are all spheres, a caster, is
+    expected to and is not reported when ``sim`` is given)."""
     ch = trace.channels
     out = []
     if "body_in_contact" not in ch or not len(ch["time"]):
         return out
     t = ch["time"]
+    casters = set()
+    if sim is not None:
+        kinds = {}
+        for sh in sim.extras.shapes:
+            kinds.setdefault(sh.link, set()).add(sh.kind)
+        casters = {k for k, v in kinds.items() if v == {"sphere"}}
     for b, name in enumerate(trace.body_names):
+        if name in casters:
+            continue
         on = ch["body_in_contact"][:, b]
         share = float(on.mean())
         if share > fraction:
             k = int(np.argmax(on))
             load = float(np.mean(np.linalg.norm(ch["body_force"][on, b], axis=1)))
-            out.append(f"body '{name}' touched the ground in {100 * share:.0f} % of the run (from "
-                       f"t = {t[k]:.2f} s, mean contact force {load:.1f} N)")
+            msg = (f"body '{name}' touched the ground in {100 * share:.0f} % of the run (from "
+                   f"t = {t[k]:.2f} s, mean contact force {load:.1f} N)")
+            tail = t >= t[0] + 0.75 * (t[-1] - t[0])
+            moved = np.ptp(ch["base_position"][tail, :2], axis=0).max() if tail.any() else 0.0
+            if on[tail].all() and moved < 0.01:
+                msg += f"; the rover stopped on it (moved {moved * 1e3:.1f} mm in the last quarter): high-centred"
+            out.append(msg)
     return out
 
 

@@ -242,7 +242,7 @@ def cmd_run(args) -> int:
     from .body_contact import body_warnings, joint_lines, limit_warnings
     for line in joint_lines(sim):        # how each movable non-wheel joint was treated
         print(line)
-    for w in limit_warnings(sim, trace) + body_warnings(trace):
+    for w in limit_warnings(sim, trace) + body_warnings(trace, sim):
         print(f"rover-sim: warning: {w}", file=sys.stderr)
     if out:
         channels = dict(trace.channels)

@@ -178,7 +178,7 @@ class Simulator:
         self.joint_modes = {j: ("held" if j in prescribed else modes.get(j, "passive"))
                             for j in model.joint_index if j != "root_joint"}
         passive = {j: m == "passive" for j, m in self.joint_modes.items()}
-        bc = BodyContactParams() if body_contact in (None, True) else body_contact
+        bc = body_contact if isinstance(body_contact, BodyContactParams) else BodyContactParams()
         self.body_params = bc if body_contact is not False else None
         from .terrain import Flat, Slope
         plane = type(terrain) in (Flat, Slope)
