@@ -266,3 +266,55 @@ def test_rank_check_refuses_contradictory_rows_and_keeps_redundant_ones():
     # six rolling wheels on one chassis: redundant rows that agree (rank < rows) pass
     rb = build(load_scenario(SCENARIOS / "rocker_bogie_flat_sand.toml", law="ideal_rolling"))
     run(Run(rb.sim, rb.q0, rb.v0, 200))
+
+
+# ------------------------------------------- the step with joint limits, friction, body contact
+_EXTRA_CASES = {
+    # the caster sphere and the chassis box of a two-wheel robot (body contacts from step 0)
+    "caster": ('urdf = "{robots}/caster_bot.urdf"', '[[commands]]\nkind = "speed"\njoints = "wheels"\n'
+               'value = 3.0\ngain = 20.0\nlimit = 10.0\n', 0.1),
+    # a pendulum pushed onto its +0.5 rad stop by a torque (a limit row from the first steps)
+    "limit": ('urdf = "{robots}/pendulum_limited.urdf"', '[[commands]]\nkind = "torque"\n'
+              'joints = ["arm_joint"]\nvalue = 20.0\n', None),
+    # friction and damping (turntable) driven through its friction torque
+    "friction": ('urdf = "{robots}/turntable_friction.urdf"', '[[commands]]\nkind = "torque"\n'
+                 'joints = ["arm_joint"]\ntimes = [0.0, 0.2]\nvalues = [0.0, 4.0]\n', None),
+}
+
+
+def _extra_scenario(tmp_path, case, law):
+    from pathlib import Path
+    robots = Path(__file__).parent / "robots" / "contact"
+    model, cmds, _ = _EXTRA_CASES[case]
+    text = (f'name = "extra_{case}"\n[model]\n{model.format(robots=robots)}\n[terrain]\nkind = "flat"\n'
+            f'[soil]\npreset = "dry_sand"\n[contact]\nlaw = "{law}"\n[sim]\ndt = 0.001\n'
+            f'duration = 0.3\n{cmds}')
+    p = tmp_path / f"{case}.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("law", sorted(available_laws()))
+@pytest.mark.parametrize("case", sorted(_EXTRA_CASES))
+def test_fused_step_equals_the_generic_path_with_limits_friction_and_body_contact(case, law,
+                                                                                  tmp_path):
+    scn = load_scenario(_extra_scenario(tmp_path, case, law))
+    fused = build(scn)
+    if not fused.sim.fused:
+        pytest.skip(f"law '{law}' has no kernel: it always takes the generic path")
+    generic = build(scn)
+    object.__setattr__(generic.sim, "_fused", None)
+    runs = [Run(rr.sim, rr.q0, rr.v0, 250, 10) for rr in (fused, generic)]
+    traces = []
+    for rr in runs:
+        rec = TraceRecorder()
+        run(rr, [rec])
+        traces.append(rec.result())
+    a, b = traces
+    if case == "caster":
+        assert b["body_in_contact"][1:, 1].all()           # the caster touches after landing
+    for key in ("q", "v", "joint_effort", "body_force"):
+        if key not in b.channels or not b[key].size:
+            continue
+        scale = max(float(np.max(np.abs(b[key]))), 1e-9)
+        assert np.max(np.abs(a[key] - b[key])) <= TOL["fused_rel"] * scale, key
