@@ -114,7 +114,7 @@ UNITS: Mapping[str, str] = MappingProxyType({
 _PER_WHEEL = ("wheel_sinkage", "wheel_slip", "wheel_slip_angle", "wheel_force", "wheel_torque")
 _OPTIONAL = ("row_force", "joint_effort")
 _COMPONENTS = {"wheel_force": ("F_t", "F_l", "F_n"), "base_position": ("x", "y", "z")}
-_NOT_TIMED = ("wheel_names", "meta", "terrain_x", "terrain_y", "terrain_z")
+_NOT_TIMED = ("wheel_names", "body_names", "meta", "terrain_x", "terrain_y", "terrain_z")
 #: what a golden keeps (the rest of a trace, terrain samples and frames, is for playback)
 GOLDEN_KEYS = ("time", "q", "v", "base_position", "wheel_names", "wheel_sinkage", "wheel_slip",
                "wheel_slip_angle", "wheel_force", "wheel_torque", "wheel_in_contact", "row_force",

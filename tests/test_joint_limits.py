@@ -197,3 +197,31 @@ def test_warning_for_a_joint_resting_on_its_limit():
     rec = TraceRecorder(10)
     run(Run(sim_up, sim_up.model.neutral(), v0, 1000, 10), [rec])
     assert limit_warnings(sim_up, rec.result()) == []
+
+
+def test_run_lists_every_movable_non_wheel_joint_with_its_treatment():
+    from rover_sim.body_contact import joint_lines
+    from rover_sim.scenario import build, load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    r = build(load_scenario(root / "scenarios" / "rocker_bogie_flat_sand.toml",
+                            ["model.joints.left_bogie_joint='free'"]))
+    lines = joint_lines(r.sim)
+    wheels = {w.joint for w in r.sim.model.wheels}
+    movable = [j for j in r.sim.model.joint_index if j not in wheels and j != "root_joint"]
+    assert len(lines) == len(movable) == 8     # rockers, bogies, four steering joints
+    by = {ln.split()[1]: ln for ln in lines}
+    assert "limits [-0.6, 0.6] rad enforced" in by["left_rocker_joint"]
+    assert "mimics left_rocker_joint" in by["right_rocker_joint"]
+    assert "free (URDF limits" in by["left_bogie_joint"]
+    assert "held at its initial position" in by["left_front_steer_joint"]
+
+
+def test_unknown_joint_or_mode_is_a_scenario_error():
+    from rover_sim.scenario import ScenarioError, build, load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    for override, field in (("model.joints.nope='free'", "model.joints.nope"),
+                            ("model.joints.left_bogie_joint='loose'", "model.joints.left_bogie_joint")):
+        with pytest.raises(ScenarioError, match=field):
+            build(load_scenario(root / "scenarios" / "rocker_bogie_flat_sand.toml", [override]))
