@@ -234,3 +234,38 @@ def test_high_centring_scenario_stops_the_rover_with_the_belly_in_the_trace(tmp_
     x = tr["base_position"][:, 0]
     assert np.ptp(x[late]) < 1e-3 and 1.0 < x[-1] < 1.55             # stopped on the ridge
     assert np.all(np.abs(tr["v"][late][:, 6:]) > 3.5)                 # wheels still spinning
+
+
+def test_a_dragging_arm_drags_with_mu_and_balances_its_moment():
+    """A passive arm trailing on the ground behind a driving robot (arm_bot.urdf): in steady
+    sliding its contact force lies on the friction cone against the motion, |F_x| = μ F_z, and the
+    moments about the arm's pivot balance (the arm is not accelerating): r_C × F + r_G × m g = 0
+    about the joint axis, computed here from Pinocchio's placements."""
+    m = load_rover(ROBOTS / "arm_bot.urdf")
+    cmd = [JointCommand("speed", ("left_wheel_joint", "right_wheel_joint"),
+                        Schedule((0.0, 1.0), (0.0, 3.0)), gain=20.0, limit=10.0)]
+    sim = Simulator(m, Flat(), make_law("visco_elastic"), cmd, h=H, gravity=G)
+    d = sim.create_data()
+    q = m.neutral()
+    q[2] = 0.1
+    q[m.iq("arm_joint")] = 1.0                      # raised: it falls onto the ground and trails
+    d.reset(q, np.zeros(m.nv))
+    for _ in range(2500):
+        q_step = d.q.copy()
+        sim.advance(d)
+    b = sim.extras.body_names.index("arm")
+    inc, F = sim.extras.body_state(d.xw)
+    assert inc[b] and d.v[0] > 0.25
+    assert F[b, 0] < 0.0 and -F[b, 0] == pytest.approx(MU * F[b, 2], rel=1e-9)
+    _, depth, pts, fr, frc, _, _, _ = sim.extras.workspace(d.xw)
+    pm = m.pin_model
+    pdat = pm.createData()
+    pin.forwardKinematics(pm, pdat, q_step)
+    jid = pm.getJointId("arm_joint")
+    oMj = pdat.oMi[jid]
+    axis = oMj.rotation[:, 1]
+    com = oMj.act(pm.inertias[jid].lever)
+    tau = np.cross(com - oMj.translation, [0.0, 0.0, -pm.inertias[jid].mass * G]) @ axis
+    for i in np.flatnonzero((depth > 0) & (sim.extras.point_body == b)):
+        tau += np.cross(pts[i] - oMj.translation, fr[i] @ frc[i]) @ axis
+    assert abs(tau) <= 1e-6 * pm.inertias[jid].mass * G * 0.12
