@@ -21,8 +21,10 @@ the law state).  Data flow of one step, :meth:`Simulator.advance`:
 1. Pinocchio's three passes at (q, v): ``computeJointJacobians`` (placements and ``J``), ``crba``
    (``M``, upper triangle), ``nonLinearEffects`` (``c``);
 2. one compiled call (:func:`rover_sim.step._fused` for a law with a kernel): contact geometry,
-   actuation, the Delassus operator if the law needs it, the law's kernel, the KKT solve, the
-   configuration update and the law's state update;
+   actuation, the URDF joint damping (implicit in D), the Delassus operator if the law needs it,
+   the law's kernel, the joint limits, joint friction and body contacts
+   (:mod:`rover_sim.body_contact`: their impulse p joins f as p/h), the KKT solve, the
+   configuration update, the law's state update and the body points' stick anchors;
 3. the divergence check on ``max |v_{k+1}|`` (the kernel returns it).
 
 A law without a kernel (a plain-NumPy plug-in) takes the generic path: the same kernels, with the
@@ -94,7 +96,9 @@ class SimData:
     t_prev, state_prev`` the state the step started from; ``contact`` (a
     :class:`~rover_sim.contact.ContactData`) its contact at (q_prev, v_prev); ``lam_out`` the
     wrench applied over the step, ``tau`` the actuator efforts, ``mu`` the joint-row impulses
-    (``mu / h`` the multipliers), ``vmax`` and ``power``.  These arrays, and a packed law
+    (``mu / h`` the multipliers), ``vmax`` and ``power``; ``xw`` the joint-limit and
+    body-contact stage's workspace (:meth:`rover_sim.body_contact.Extras.workspace`) and ``bst``
+    the body points' stick anchors (reset to zero by :meth:`reset`).  These arrays, and a packed law
     state, are overwritten by the next steps: copy what must last (``contact.copy()``)."""
 
     def __init__(self, sim: "Simulator"):
