@@ -747,6 +747,42 @@ def extras_finish(v_next, h, xi, xf, xw, bst, bst_next, tau, power):
     return power
 
 
+def deepest_point(sim, q) -> float:
+    """The largest depth below the terrain of any body point at q (m; negative: all clear)."""
+    ex = sim.extras
+    if not ex.n_pts:
+        return -np.inf
+    nH = np.zeros((ex.n_pts, 4))
+    if not ex.plane:
+        anchors = np.empty((ex.n_pts, 3))
+        body_anchors(q, ex.xi, ex.xf, anchors)
+        nH[:, :3] = sim.terrain.normal(anchors[:, 0], anchors[:, 1])
+        nH[:, 3] = sim.terrain.height(anchors[:, 0], anchors[:, 1])
+    nv = sim.model.nv
+    depth, pts = np.empty(ex.n_pts), np.empty((ex.n_pts, 3))
+    fr, A_C = np.empty((ex.n_pts, 3, 3)), np.empty((3 * ex.n_pts, nv))
+    _geometry(np.ascontiguousarray(q, float), np.zeros(nv), np.zeros((6, nv)), nH, ex.xi, ex.xf,
+              depth, pts, fr, A_C, np.zeros(ex.n_pts, np.bool_))
+    return float(depth.max())
+
+
+def clear_of_terrain(sim, q, margin: float = 0.0):
+    """q with a floating base raised (along z) until no body point is below the terrain: a rover
+    whose caster or belly reaches lower than its wheels starts touching, not buried (a buried
+    point's stiff spring would launch it).  Returns (q, how much it was raised, m)."""
+    q = np.array(q, dtype=float)
+    raised = 0.0
+    if not sim.model.floating:
+        return q, raised
+    for _ in range(4):
+        dz = deepest_point(sim, q) + margin
+        if not dz > 1e-12:
+            break
+        q[2] += dz
+        raised += dz
+    return q, raised
+
+
 # ------------------------------------------------------------------------- reports of a run
 def joint_lines(sim) -> list[str]:
     """One line per movable joint that is not a wheel: how the step treats it (``rover-sim run``)."""

@@ -882,6 +882,8 @@ def build(scn: Scenario, slip: float | None = None):
                     body_contact=(BodyContactParams(ms.body_mu, ms.body_stiffness, ms.body_damping)
                                   if ms.body_contact else False))
     q0, v0 = _initial_state(scn, model, terrain, rig)
+    from .body_contact import clear_of_terrain
+    q0, _ = clear_of_terrain(sim, q0)   # no body shape starts below the surface
     return Run(sim, q0, v0, scn.n_steps, scn.record_every, 0.0, tuple(cmds), rig, scn)
 
 

@@ -269,3 +269,24 @@ def test_a_dragging_arm_drags_with_mu_and_balances_its_moment():
     for i in np.flatnonzero((depth > 0) & (sim.extras.point_body == b)):
         tau += np.cross(pts[i] - oMj.translation, fr[i] @ frc[i]) @ axis
     assert abs(tau) <= 1e-6 * pm.inertias[jid].mass * G * 0.12
+
+
+def test_a_body_below_the_wheels_starts_on_the_surface_not_buried(tmp_path):
+    """The caster sphere made 2 cm lower than the wheels: the scenario's initial state is raised
+    so that it touches instead of starting 2 cm deep (its spring would launch the robot)."""
+    from rover_sim.body_contact import deepest_point
+    from rover_sim.scenario import build, load_scenario
+    urdf = tmp_path / "low_caster.urdf"
+    urdf.write_text((ROBOTS / "caster_bot.urdf").read_text().replace(
+        '<origin xyz="-0.15 0 -0.05"/>', '<origin xyz="-0.15 0 -0.07"/>'))
+    scn = tmp_path / "s.toml"
+    scn.write_text(f'name = "low"\n[model]\nurdf = "{urdf}"\n[terrain]\nkind = "flat"\n'
+                   '[contact]\nlaw = "visco_elastic"\n[sim]\ndt = 0.001\nduration = 0.5\n')
+    r = build(load_scenario(scn))
+    assert deepest_point(r.sim, r.q0) == pytest.approx(0.0, abs=1e-12)
+    assert r.q0[2] == pytest.approx(0.1 + 0.02, abs=1e-9)
+    d = r.sim.create_data()
+    d.reset(r.q0, r.v0)
+    for _ in range(500):
+        r.sim.advance(d)
+        assert abs(d.v[2]) < 0.5                  # dropped onto its wheels, never launched
