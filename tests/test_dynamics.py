@@ -87,7 +87,9 @@ def tumbling_energy_error(h, T=10.0, seed=3):
     model = load_rover(URDF["rocker_bogie"])
     # gravity 0: a rover tumbling in free space.  (Under gravity the semi-implicit Euler energy
     # drifts by exactly −½ m g² h t, the free-fall test above already pins that solution down.)
-    sim = Simulator(model, Flat(-1e4), make_law("null"), h=h, gravity=0.0)
+    # joints free: the URDF's stops (issue 16) would take energy out of the tumbling joints
+    sim = Simulator(model, Flat(-1e4), make_law("null"), h=h, gravity=0.0,
+                    joint_modes={j: "free" for j in model.joint_index})
     rng = np.random.default_rng(seed)
     q0 = model.neutral()
     v0 = rng.normal(0.0, 0.5, model.nv)
@@ -139,7 +141,9 @@ def test_testbed_prescribed_motion_multipliers_match_hand_calculation():
     T = 1.0
     cmds = [JointCommand("velocity", ("carriage_joint",), Schedule((0.0, T), (0.0, a * T))),
             JointCommand("velocity", ("wheel_joint",), Schedule((0.0, T), (0.0, alpha * T)))]
-    sim = Simulator(model, Flat(-1e3), make_law("null"), cmds, h=1e-3)
+    # the slider free of its URDF stops (issue 16): it falls 1.2 m in 0.5 s, past its −0.3 m limit
+    sim = Simulator(model, Flat(-1e3), make_law("null"), cmds, h=1e-3,
+                    joint_modes={"vertical_joint": "free"})
     tr = simulate(sim, model.neutral(), np.zeros(model.nv), 0.5, record_every=1)
     t = tr["time"]
     v = tr["v"]
