@@ -42,6 +42,7 @@ TOL = {
     "slide_accel_rel": 1e-3,  # relative, a = g (sin θ − μ cos θ) from v(1 s) − v(0.5 s)
     "conditions": 1e-9,      # relative: the contact conditions recomputed from the step's output
     "level_deg": 3.0,        # deg: the caster robot's body pitch while driving
+    "rolling_rel": 5e-3,     # a rolling ball's / cylinder's speed at h = 1 ms (first order in h)
 }
 
 
@@ -290,3 +291,56 @@ def test_a_body_below_the_wheels_starts_on_the_surface_not_buried(tmp_path):
     for _ in range(500):
         r.sim.advance(d)
         assert abs(d.v[2]) < 0.5                  # dropped onto its wheels, never launched
+
+
+def _rolling_error(urdf, ratio, h, th):
+    """Relative error of the mean speed down the slope over [0.25, 0.5] s against a = ratio g sin θ
+    from rest, and the last step's contact forces."""
+    m = load_rover(ROBOTS / urdf)
+    sim = Simulator(m, Slope(angle=th), make_law("visco_elastic"), h=h, gravity=G)
+    d = sim.create_data()
+    q = m.neutral()
+    q[:3] = 0.1 * np.array([-math.sin(th), 0.0, math.cos(th)])     # resting on the slope
+    d.reset(q, np.zeros(m.nv))
+    n1, n2 = int(round(0.25 / h)), int(round(0.5 / h))
+    x = {}
+    for k in range(1, n2 + 1):
+        sim.advance(d)
+        if k in (n1, n2):
+            x[k] = d.q[:3].copy()
+    down = np.array([-math.cos(th), 0.0, -math.sin(th)])
+    v_mid = (x[n2] - x[n1]) @ down / 0.25
+    _, depth, _, _, frc, _, _, _ = sim.extras.workspace(d.xw)
+    return v_mid / (ratio * G * math.sin(th) * 0.375) - 1.0, frc[depth > 0]
+
+
+@pytest.mark.parametrize("urdf,ratio", [("ball.urdf", 5.0 / 7.0), ("roller.urdf", 2.0 / 3.0)])
+def test_a_ball_and_a_cylinder_roll_down_a_slope_at_the_closed_form_rate(urdf, ratio):
+    """Rolling without slipping (μ = 0.6 ≥ (1 − ratio)/ratio · tan θ at 15°): a = ratio g sin θ,
+    5/7 for a solid ball, 2/3 for a solid cylinder; the contact force stays inside the cone.  The
+    step is first order: the error halves with h (measured 3.4e-3 and 1.8e-3 for the ball at 1
+    and 0.5 ms: the free-flyer's SE(3) update moves a fast-spinning body's centre off the
+    tangent by ~v ω h²/2 per step, which the stiff normal spring gives back)."""
+    th = math.radians(15.0)
+    e1, F = _rolling_error(urdf, ratio, 1e-3, th)
+    e2, _ = _rolling_error(urdf, ratio, 5e-4, th)
+    assert abs(e1) < TOL["rolling_rel"]
+    assert abs(e2) == pytest.approx(abs(e1) / 2, rel=0.15)         # first order in h
+    assert len(F) and np.all(np.hypot(F[:, 0], F[:, 1]) < MU * F[:, 2])   # rolling, not sliding
+
+
+def test_an_upright_cylinder_stands_on_its_end_disc():
+    """The same cylinder standing on an end disc rests at its half length (its 4 rim points of
+    the lower disc carry it, the support direction fixed when the disc lies flat)."""
+    m = load_rover(ROBOTS / "roller.urdf")
+    sim = Simulator(m, Flat(), make_law("visco_elastic"), h=H, gravity=G)
+    d = sim.create_data()
+    q = m.neutral()
+    q[2] = 0.16
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(math.pi / 2, 0.0, 0.0)).coeffs()   # axis vertical
+    d.reset(q, np.zeros(m.nv))
+    for _ in range(1000):
+        sim.advance(d)
+    k_n = BodyContactParams().k_n
+    assert d.q[2] == pytest.approx(0.15 - m.total_mass * G / (4 * k_n), abs=1e-7)
+    assert np.max(np.abs(d.v)) < 1e-9

@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<!-- A solid ball, r = 0.1 m, 2 kg (I = 2/5 m r^2 = 0.008 kg m^2): rolls down a slope at
+     a = 5/7 g sin(theta) when mu >= 2/7 tan(theta). -->
+<robot name="ball">
+  <link name="ball">
+    <inertial><mass value="2.0"/><inertia ixx="0.008000000000000002" iyy="0.008000000000000002" izz="0.008000000000000002" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><geometry><sphere radius="0.1"/></geometry></collision>
+  </link>
+  <!-- a tiny wheel out of reach of the ground: load_rover needs one wheel -->
+  <joint name="dummy_wheel_joint" type="continuous">
+    <parent link="ball"/><child link="dummy_wheel"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
+  </joint>
+  <link name="dummy_wheel">
+    <inertial><mass value="0.001"/><inertia ixx="1e-6" iyy="1e-6" izz="1e-6" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><origin rpy="1.5707963267948966 0 0"/><geometry><cylinder radius="0.01" length="0.01"/></geometry></collision>
+  </link>
+</robot>
