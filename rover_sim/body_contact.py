@@ -44,6 +44,10 @@ Limits (documented): the wheel law's own forces are computed before this stage (
 so soft laws respond to first order); the ``coulomb`` and ``ideal_rolling`` wheel laws' own solves
 do not see the body and limit rows of the same step (a splitting, corrected the next step).
 
+Numba caches the fused steps of :mod:`rover_sim.step` under step.py's timestamp, and these
+kernels are compiled into them: after editing a kernel here, touch rover_sim/step.py (or clear
+its ``__pycache__``) so that the steps recompile.
+
 References: Stewart & Trinkle (1996), an implicit time-stepping scheme for rigid-body dynamics
 with Coulomb friction (velocity-level unilateral constraints); Cottle, Pang & Stone (1992), the
 box-constrained LCP; URDF ``<dynamics>`` and ``<limit>`` (ROS wiki, urdf/XML/joint).

@@ -115,7 +115,9 @@ def run_meta(scn, r, trace) -> dict[str, Any]:
             "wheel_radius": [w.radius for w in m.wheels], "wheel_width": [w.width for w in m.wheels],
             "urdf": os.path.abspath(m.urdf), "floating": bool(m.floating), "joints": joints,
             "dt": sim.h, "record_every": scn.record_every, "gravity": sim.gravity,
-            "energy_J": trace.energy_J, "testbed": r.rig}
+            "energy_J": trace.energy_J, "testbed": r.rig,
+            "body_names": list(getattr(trace, "body_names", [])),
+            "joint_modes": dict(getattr(sim, "joint_modes", {}))}
 
 
 def json_default(o):
