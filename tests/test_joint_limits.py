@@ -225,3 +225,19 @@ def test_unknown_joint_or_mode_is_a_scenario_error():
                             ("model.joints.left_bogie_joint='loose'", "model.joints.left_bogie_joint")):
         with pytest.raises(ScenarioError, match=field):
             build(load_scenario(root / "scenarios" / "rocker_bogie_flat_sand.toml", [override]))
+
+
+def test_mimic_pair_on_its_limits_redundant_rows_stay_solvable():
+    """The rocker–bogie's differential (right = −left) pushed onto the rockers' ±0.6 rad stops:
+    the two limit rows and the mimic row are redundant (rank 1 on these columns); the step
+    solves them (regularised Schur complement), both rockers stop at the limit, the differential
+    holds."""
+    root = Path(__file__).resolve().parents[1]
+    model = load_rover(root / "models" / "urdf" / "rocker_bogie.urdf")
+    cmds = [JointCommand("torque", ("left_rocker_joint",), Schedule.constant(30.0))]
+    sim = Simulator(model, Flat(-1e3), make_law("null"), cmds, h=H, gravity=0.0)
+    ql, qr = model.iq("left_rocker_joint"), model.iq("right_rocker_joint")
+    d = _steps(sim, model.neutral(), np.zeros(model.nv), 1500)
+    assert d.q[ql] == pytest.approx(0.6, abs=1e-6)
+    assert d.q[qr] == pytest.approx(-0.6, abs=1e-6)
+    assert abs(d.q[ql] + d.q[qr]) < 1e-9
