@@ -498,6 +498,133 @@ def _solve_sub(S, idx, n_idx, B):
     return small_solve(Ssub, B)
 
 
+@njit(inline=True)
+def _box_candidates(q, v, h, box, vals, cand):
+    """The box rows in this step's solve: every friction row, and the limit rows whose gap is
+    below LIMIT_ZONE plus twice the step's travel.  Returns their number (indices in cand)."""
+    nB = 0
+    for k in range(box.shape[0]):
+        iv, iq, kind = box[k, 0], box[k, 1], box[k, 2]
+        g = q[iq] - vals[k] if kind == KIND_LOWER else vals[k] - q[iq]
+        if kind == KIND_FRICTION or g < 2.0 * h * abs(v[iv]) + LIMIT_ZONE:
+            cand[nB] = k
+            nB += 1
+    return nB
+
+
+@njit(inline=True)
+def _stack_rows(q, h, alpha, A_J, b_J, box, vals, cand, nB, A_C, nC, A, bb, lo, hi):
+    """Â = [A_J; box rows; body rows], targets b̂ and the box rows' impulse bounds."""
+    nJ = A_J.shape[0]
+    A[:nJ] = A_J
+    bb[:nJ] = b_J
+    for a in range(nB):
+        k = cand[a]
+        iv, iq, kind = box[k, 0], box[k, 1], box[k, 2]
+        r_ = nJ + a
+        if kind == KIND_FRICTION:                  # |μ| ≤ h F on q̇ = 0
+            A[r_, iv] = 1.0
+            lo[r_], hi[r_] = -h * vals[k], h * vals[k]
+        else:                                      # μ ≥ 0 on ±q̇ ≥ −g/h (or −α g/h past it)
+            sgn = 1.0 if kind == KIND_LOWER else -1.0
+            g = sgn * (q[iq] - vals[k])
+            A[r_, iv] = sgn
+            bb[r_] = -g / h if g >= 0.0 else -alpha * g / h
+            lo[r_], hi[r_] = 0.0, np.inf
+    A[nJ + nB:] = A_C[:nC]
+
+
+@njit(inline=True)
+def _schur_all(M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A, bb, v):
+    """S = Â M̃⁻¹ Âᵀ and g = b̂ − Â v − Â M̃⁻¹ r, with M̃ and r as the KKT solve forms them.
+    Returns (ok, S, g)."""
+    n, m = M.shape[0], A.shape[0]
+    Mt = np.empty((n, n))
+    r = np.empty(n)
+    assemble(M, nle, f, D, h, Mt, r)
+    sym = True
+    if use_G:
+        sym = add_G(Mt, A_w, G, sup, h)
+    add_AwT_lam(r, A_w, lam_w, h)
+    piv = np.empty(n, np.int64)
+    kind_f = factor(Mt, sym, piv)
+    S = np.empty((m, m))
+    g2 = np.empty((m, 1))
+    if kind_f == 0:
+        return False, S, g2[:, 0]
+    X = np.empty((n, 1 + m))
+    X[:, 0] = r
+    X[:, 1:] = A.T
+    fsolve(Mt, kind_f, piv, X)
+    _schur_solve(X, A, bb, v, S, g2)
+    return True, S, g2[:, 0]
+
+
+@njit(inline=True)
+def _equality_rhs(S, g_, st, mu, n0, nB, nC, idxE, nE, gE):
+    """gE = [g_E − S_EK μ_K, S_EC] over the equality rows E (joint rows and free box rows; the
+    clamped box rows K carry their bound μ_K), before S_EE⁻¹ is applied."""
+    for a in range(nE):
+        e = idxE[a]
+        s_ = g_[e]
+        for k in range(n0, n0 + nB):
+            if st[k] != 0:
+                s_ -= S[e, k] * mu[k]
+        gE[a, 0] = s_
+        for cc in range(nC):
+            gE[a, 1 + cc] = S[e, n0 + nB + cc]
+
+
+@njit(inline=True)
+def _body_delassus(S, g_, st, mu, n0, nB, nC, idxE, nE, gE, W, u_free):
+    """W = S_CC − S_CE S_EE⁻¹ S_EC and u_free = −g_C + S_CK μ_K + S_CE S_EE⁻¹ (g_E − S_EK μ_K)
+    (gE already multiplied by S_EE⁻¹), W symmetrised."""
+    c0 = n0 + nB
+    for a in range(nC):
+        ra = c0 + a
+        s_ = -g_[ra]
+        for k in range(n0, c0):
+            if st[k] != 0:
+                s_ += S[ra, k] * mu[k]
+        for e in range(nE):
+            s_ += S[ra, idxE[e]] * gE[e, 0]
+        u_free[a // 3, a % 3] = s_
+        for b2 in range(nC):
+            w_ = S[ra, c0 + b2]
+            for e in range(nE):
+                w_ -= S[ra, idxE[e]] * gE[e, 1 + b2]
+            W[a, b2] = w_
+    for a in range(nC):
+        for b2 in range(a + 1, nC):
+            s_ = 0.5 * (W[a, b2] + W[b2, a])
+            W[a, b2] = s_
+            W[b2, a] = s_
+
+
+@njit(inline=True)
+def _box_update(S, g_, st, mu, lo, hi, n0, nB):
+    """Dantzig's step of the box LCP: a free row past a bound clamps to it; a clamped row whose
+    velocity w = (S μ − g)_k points back into the bound is freed.  Returns whether any changed."""
+    m = S.shape[0]
+    changed = False
+    for k in range(n0, n0 + nB):
+        if st[k] == 0:
+            if mu[k] < lo[k] - BOX_TOL:
+                st[k] = 1
+                changed = True
+            elif mu[k] > hi[k] + BOX_TOL:
+                st[k] = 2
+                changed = True
+        else:
+            w = -g_[k]
+            for j in range(m):
+                w += S[k, j] * mu[j]
+            if (st[k] == 1 and w < -BOX_TOL) or (st[k] == 2 and w > BOX_TOL):
+                st[k] = 0
+                changed = True
+    return changed
+
+
 @njit
 def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, nH, xi, xf,
                  bst, xw):
@@ -512,22 +639,10 @@ def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, 
     frc[:, :] = 0.0
     mu_b[:] = 0.0
     flags[0] = 0.0
-    alpha = xf[11]
     inc = np.zeros(n_pts, np.bool_)
     n_in = _geometry(q, v, J, nH, xi, xf, depth, pts, fr, A_C, inc) if n_pts else 0
-    # candidate box rows
     cand = np.empty(n_box, np.int64)
-    nB = 0
-    for k in range(n_box):
-        iv, iq, kind = box[k, 0], box[k, 1], box[k, 2]
-        if kind == KIND_FRICTION:
-            cand[nB] = k
-            nB += 1
-        else:
-            g = q[iq] - vals[k] if kind == KIND_LOWER else vals[k] - q[iq]
-            if g < 2.0 * h * abs(v[iv]) + LIMIT_ZONE:
-                cand[nB] = k
-                nB += 1
+    nB = _box_candidates(q, v, h, box, vals, cand)
     if nB == 0 and n_in == 0:
         return 0
     nC = 3 * n_in
@@ -536,42 +651,10 @@ def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, 
     bb = np.zeros(m)
     lo = np.zeros(m)
     hi = np.zeros(m)
-    A[:nJ] = A_J
-    bb[:nJ] = b_J
-    for a in range(nB):
-        k = cand[a]
-        iv, iq, kind = box[k, 0], box[k, 1], box[k, 2]
-        r_ = nJ + a
-        if kind == KIND_FRICTION:
-            A[r_, iv] = 1.0
-            lo[r_], hi[r_] = -h * vals[k], h * vals[k]
-        else:
-            sgn = 1.0 if kind == KIND_LOWER else -1.0
-            g = sgn * (q[iq] - vals[k])
-            A[r_, iv] = sgn
-            bb[r_] = -g / h if g >= 0.0 else -alpha * g / h
-            lo[r_], hi[r_] = 0.0, np.inf
-    A[nJ + nB:] = A_C[:nC]
-    # M̃ and r exactly as the KKT solve forms them
-    Mt = np.empty((n, n))
-    r = np.empty(n)
-    assemble(M, nle, f, D, h, Mt, r)
-    sym = True
-    if use_G:
-        sym = add_G(Mt, A_w, G, sup, h)
-    add_AwT_lam(r, A_w, lam_w, h)
-    piv = np.empty(n, np.int64)
-    kind_f = factor(Mt, sym, piv)
-    if kind_f == 0:
+    _stack_rows(q, h, xf[11], A_J, b_J, box, vals, cand, nB, A_C, nC, A, bb, lo, hi)
+    ok, S, g_ = _schur_all(M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A, bb, v)
+    if not ok:
         return 1
-    X = np.empty((n, 1 + m))
-    X[:, 0] = r
-    X[:, 1:] = A.T
-    fsolve(Mt, kind_f, piv, X)
-    S = np.empty((m, m))
-    g2 = np.empty((m, 1))
-    _schur_solve(X, A, bb, v, S, g2)
-    g_ = g2[:, 0]
     # box states: 0 free (equality), 1 at lo, 2 at hi; limits start at lo (μ = 0), friction free
     st = np.zeros(m, np.int64)
     for a in range(nB):
@@ -581,17 +664,19 @@ def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, 
     delta = np.zeros((n_in, 2))
     s_dir = np.zeros((n_in, 2))
     z = np.empty(n_in)
-    inc_c = np.ones(n_in, np.bool_)
     c = 0
-    for i in range(n_pts):
+    for i in range(n_pts):                     # the points in contact, with their anchors
         if inc[i]:
             delta[c, 0], delta[c, 1] = bst[i, 0], bst[i, 1]
             s_dir[c, 0], s_dir[c, 1] = bst[i, 2], bst[i, 3]
             z[c] = depth[i]
             c += 1
+    inc_c = np.ones(n_in, np.bool_)
     act = np.empty(n_in, np.bool_)
     mode = np.empty(n_in, np.int64)
     idxE = np.empty(nJ + nB, np.int64)
+    W = np.empty((nC, nC))
+    u_free = np.empty((n_in, 3))
     for _ in range(BOX_ITER):
         nE = 0
         for k in range(nJ + nB):
@@ -600,44 +685,15 @@ def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, 
                 nE += 1
         for k in range(nJ, nJ + nB):
             mu[k] = lo[k] if st[k] == 1 else (hi[k] if st[k] == 2 else 0.0)
-        # rhs of the equality rows with the clamped box impulses known: g_E − S_EK μ_K
         gE = np.empty((nE, 1 + nC))
-        for a in range(nE):
-            e = idxE[a]
-            s_ = g_[e]
-            for k in range(nJ, nJ + nB):
-                if st[k] != 0:
-                    s_ -= S[e, k] * mu[k]
-            gE[a, 0] = s_
-            for cc in range(nC):
-                gE[a, 1 + cc] = S[e, nJ + nB + cc]
+        _equality_rhs(S, g_, st, mu, nJ, nB, nC, idxE, nE, gE)
         if nE and not _solve_sub(S, idxE, nE, gE):
             return 1
-        if n_in:
-            W = np.empty((nC, nC))
-            u_free = np.empty((n_in, 3))
-            for a in range(nC):
-                ra = nJ + nB + a
-                s_ = -g_[ra]
-                for k in range(nJ, nJ + nB):
-                    if st[k] != 0:
-                        s_ += S[ra, k] * mu[k]
-                for e in range(nE):
-                    s_ += S[ra, idxE[e]] * gE[e, 0]
-                u_free[a // 3, a % 3] = s_
-                for b2 in range(nC):
-                    w_ = S[ra, nJ + nB + b2]
-                    for e in range(nE):
-                        w_ -= S[ra, idxE[e]] * gE[e, 1 + b2]
-                    W[a, b2] = w_
-            for a in range(nC):                  # symmetric to round-off
-                for b2 in range(a + 1, nC):
-                    s_ = 0.5 * (W[a, b2] + W[b2, a])
-                    W[a, b2] = W[b2, a] = s_
-            sd = s_dir.copy()
-            ns, _fb = _coulomb_iterate(W, u_free, z, inc_c, delta, sd, h, xf[0], xf[1], xf[2],
-                                       xf[3], xf[4], BODY_MAX_ITER, BODY_SLIP_TOL, BODY_DIR_TOL,
-                                       x, act, mode)
+        if n_in:                               # the body points: coulomb's own active set
+            _body_delassus(S, g_, st, mu, nJ, nB, nC, idxE, nE, gE, W, u_free)
+            ns, _fb = _coulomb_iterate(W, u_free, z, inc_c, delta, s_dir.copy(), h, xf[0],
+                                       xf[1], xf[2], xf[3], xf[4], BODY_MAX_ITER, BODY_SLIP_TOL,
+                                       BODY_DIR_TOL, x, act, mode)
             if ns < 0:
                 return 1
             for i in range(n_in):
@@ -645,30 +701,14 @@ def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, 
                     x[i, 0] = x[i, 1] = x[i, 2] = 0.0
                 for a in range(3):
                     mu[nJ + nB + 3 * i + a] = h * x[i, a]
-        for a in range(nE):
-            e = idxE[a]
+        for a in range(nE):                    # μ_E = S_EE⁻¹ (g_E − S_EK μ_K − S_EC μ_C)
             s_ = gE[a, 0]
             for cc in range(nC):
                 s_ -= gE[a, 1 + cc] * mu[nJ + nB + cc]
-            mu[e] = s_
-        changed = False
-        for k in range(nJ, nJ + nB):
-            if st[k] == 0:
-                if mu[k] < lo[k] - BOX_TOL:
-                    st[k] = 1
-                    changed = True
-                elif mu[k] > hi[k] + BOX_TOL:
-                    st[k] = 2
-                    changed = True
-            else:
-                w = -g_[k]
-                for j in range(m):
-                    w += S[k, j] * mu[j]
-                if (st[k] == 1 and w < -BOX_TOL) or (st[k] == 2 and w > BOX_TOL):
-                    st[k] = 0
-                    changed = True
-        if not changed:
+            mu[idxE[a]] = s_
+        if not _box_update(S, g_, st, mu, lo, hi, nJ, nB):
             break
+    # p = Σ a_k μ_k over the box and body rows (the joint rows are the KKT solve's)
     nz = False
     for a in range(nB):
         k = nJ + a
