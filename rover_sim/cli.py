@@ -226,6 +226,9 @@ def cmd_run(args) -> int:
     r = build(scn)
     sim, q0 = r.sim, r.q0
     out = None if args.no_trace else (args.output or f"{scn.name}.npz")
+    from .body_contact import joint_lines
+    for line in joint_lines(sim):        # how each movable non-wheel joint is treated
+        print(line, flush=True)
     warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
     rec = TraceRecorder()
@@ -239,9 +242,7 @@ def cmd_run(args) -> int:
     wall = time.perf_counter() - t0
     trace = rec.result()
     _check_forces(scn, sim, trace)
-    from .body_contact import body_warnings, joint_lines, limit_warnings
-    for line in joint_lines(sim):        # how each movable non-wheel joint was treated
-        print(line)
+    from .body_contact import body_warnings, limit_warnings
     for w in limit_warnings(sim, trace) + body_warnings(trace, sim):
         print(f"rover-sim: warning: {w}", file=sys.stderr)
     if out:
