@@ -319,6 +319,9 @@ def cmd_run(args) -> int:
         _check_trace_size(scn, r)
     given = _warn_implausible(scn, sim.model)
     print("\n".join(_rover_lines(r)))
+    from .body_contact import joint_lines
+    for line in joint_lines(sim):        # how each movable non-wheel joint is treated
+        print(line, flush=True)
     warm = _warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
     stats = RunStats(force_limit(sim))
@@ -333,6 +336,13 @@ def cmd_run(args) -> int:
         close()
     wall = time.perf_counter() - t0
     _check_forces(scn, sim, stats)
+    if rec is not None:  # these two read the recorded samples (none with --no-trace)
+        from .body_contact import body_warnings, limit_warnings
+        trace = rec.result()
+        for w in limit_warnings(sim, trace):
+            plaus.note("joint_limit", w)
+        for w in body_warnings(trace, sim):
+            plaus.note("body_contact", w)
     for w in plaus.warnings:
         if w["kind"] != "scenario":  # printed before the run
             _warn(w["message"])
@@ -340,6 +350,8 @@ def cmd_run(args) -> int:
         trace = rec.result()
         channels = dict(trace.channels)
         channels["wheel_names"] = np.array(trace.wheel_names)
+        if trace.body_names:
+            channels["body_names"] = np.array(trace.body_names)
         channels.update(_terrain_sample(scn, sim, q0, channels))
         write_trace(out, channels, run_meta(scn, r, trace, plaus.warnings))
     print(_summary(scn, r, stats, wall, out, warm))

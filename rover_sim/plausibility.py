@@ -208,5 +208,9 @@ class Plausibility:
                       f"wheel '{self._names[i]}' carried no load during the whole run "
                       f"({data.t:.3f} s)")
 
+    def note(self, kind: str, message: str) -> None:
+        """A warning found after the run from its recorded samples (joint limits, body contact)."""
+        self._add(kind, message, None, None, message)
+
     def count(self) -> int:
         return len(self.warnings)

@@ -11,13 +11,14 @@ Optional channels we add: ``wheel_in_contact`` (N, nw) bool, ``joint_effort`` (N
 ``wheel_frame`` (N, nw, 3, 3): columns t, l, n of each contact frame in world, ``wheel_contact_point``
 (N, nw, 3) [m]: the origin of C in world, ``terrain_x`` (nx,), ``terrain_y`` (ny,), ``terrain_z``
 (nx, ny) [m]: the surface sampled over the driven area, so that playback never needs to rebuild
-the terrain.
+the terrain.  ``body_names`` (nb,): the links with rigid body contact (rover_sim.body_contact),
+``body_in_contact`` (N, nb) bool: which of them touch the ground over each sample's step,
+``body_force`` (N, nb, 3) [N, world]: the total contact force on each.
 """
 from __future__ import annotations
 
 import json
 import os
-import zipfile
 from typing import Any, Mapping
 
 import numpy as np
@@ -105,7 +106,9 @@ def run_meta(scn, r, trace, warnings: list | None = None) -> dict[str, Any]:
             "forward": [float(x) for x in getattr(m, "forward", (1.0, 0.0, 0.0))],
             "wheel_signs": [float(getattr(w, "sign", 1.0)) for w in m.wheels],
             "model_input": {"xacro_args": dict(getattr(scn.model, "xacro_args", {}) or {}),
-                            "packages": dict(getattr(scn.model, "packages", {}) or {})}}
+                            "packages": dict(getattr(scn.model, "packages", {}) or {})},
+            "body_names": list(getattr(trace, "body_names", [])),
+            "joint_modes": dict(getattr(sim, "joint_modes", {}))}
 
 
 def json_default(o):
