@@ -253,7 +253,8 @@ def _warn(line: str) -> None:
 
 
 def _rover_lines(r) -> list[str]:
-    """The rover as the run sees it: wheels (name, r, b, side), forward, how other joints move."""
+    """The rover as the run sees it: wheels (name, r, b, side) and forward (the other joints:
+    :func:`rover_sim.body_contact.joint_lines`)."""
     m = r.sim.model
     lines = [f"rover {os.path.basename(m.urdf)}: {m.total_mass:.2f} kg, {m.nw} wheels, forward "
              f"{_vec_text(getattr(m, 'forward', (1.0, 0.0, 0.0)))} ({getattr(m, 'forward_how', '+x')})"]
@@ -261,20 +262,6 @@ def _rover_lines(r) -> list[str]:
         lines.append(f"  wheel {w.name:<22} r {w.radius:.4f} m  b {w.width:.4f} m  "
                      f"{getattr(w, 'side', '') or '-':<6} {'+' if getattr(w, 'sign', 1.0) > 0 else '-'}spin "
                      f"forward  ({getattr(w, 'source', '')})")
-    how: dict[str, list[str]] = {}
-    wheel_joints = {w.joint for w in m.wheels}
-    for c in r.commands:
-        for j in c.joints:
-            if j not in wheel_joints:
-                how.setdefault(c.kind if c.kind != "hold" else "held", []).append(j)
-    for mm in m.mimics:
-        how.setdefault("mimic", []).append(f"{mm.joint} = {mm.multiplier:g}·{mm.mimicked}")
-    named = {j for js in how.values() for j in js} | {mm.joint for mm in m.mimics}
-    free = [j for j in m.joint_index if j != "root_joint" and j not in wheel_joints and j not in named]
-    if free:
-        how["free"] = free
-    if how:
-        lines.append("  joints " + "; ".join(f"{k}: {', '.join(v)}" for k, v in how.items()))
     return lines
 
 
@@ -500,9 +487,9 @@ def cmd_check(args) -> int:
         print(f"    wheel    {w.name:<22} joint {w.joint:<26} r {w.radius:.4f} m  b {w.width:.4f} m  "
               f"{getattr(w, 'side', '') or '-':<6} {'+' if getattr(w, 'sign', 1.0) > 0 else '-'}spin "
               f"forward  ({getattr(w, 'source', '')})")
-    for line in _rover_lines(r)[1:]:
-        if line.startswith("  joints "):
-            print("  " + line)
+    from .body_contact import joint_lines
+    for line in joint_lines(r.sim):
+        print("  " + line)
     print(f"  terrain    {scn.terrain.kind}")
     print(f"  soil       {soil.name if soil else 'none'}")
     print(f"  law        {scn.law.name} {law_params(scn.law)}")

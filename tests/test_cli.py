@@ -95,7 +95,8 @@ def test_run_summary_and_meta(tmp_path, capsys):
     for word in ("distance", "mean slip", "max sinkage", "energy used", "wall time",
                  "real-time factor", "left_front_wheel", "right_rear_wheel"):
         assert word in stdout
-    assert len(stdout.splitlines()) < 25  # one screen
+    # the rover (a line per wheel and per joint, 15 here) and the summary: two screens at most
+    assert len(stdout.splitlines()) < 40
     tr = read_trace(out)
     meta = tr["meta"]
     assert meta["versions"]["numpy"] == np.__version__

@@ -313,7 +313,10 @@ def test_check_prints_wheels_forward_and_joints(capsys):
         line = [ln for ln in out.splitlines() if f"wheel    {name}" in ln][0]
         assert f"r {gen.M4_R:.4f} m  b {gen.M4_B:.4f} m  {side}" in line and f"{sign}spin forward" in line
     rc, out, err = _run_cli(capsys, "check", ROBOTS / "sixwheel_drive.toml")
-    assert rc == 0 and "joints held: front_left_pivot, front_right_pivot, rear_left_pivot, rear_right_pivot" in out
+    assert rc == 0
+    for j in ("front_left_pivot", "front_right_pivot", "rear_left_pivot", "rear_right_pivot"):
+        (line,) = [ln for ln in out.splitlines() if f"joint  {j} " in ln]
+        assert "held at its initial position" in line
 
 
 @pytest.mark.parametrize("value, field", [
