@@ -13,6 +13,10 @@ Prints the machine, then
    brentq, tests/oracles/bekker_reference.py), side by side: times, ratio and the largest relative
    difference per output column.
 
+Issue 15: the rocker–bogie rows with every feature switch on, their ratio to the default
+(target ≤ 1.5×), also with the soil's n2 and n_β, and with the wheels creeping inside the
+standstill blend (where ``shear_state`` evaluates its two extra kernel rows).
+
 Targets (from the issues): one six-wheel evaluation ≤ 100 µs (issue 4), ≤ 20 µs compiled (the
 bekker share of issue 8's 100 µs step); steady state ≥ 100× faster than the quad+root version
 with the same answer to 0.1 %.  The numbers are measured on the machine the
@@ -21,6 +25,7 @@ script runs on; the load average is printed because other work on the machine mo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import time
@@ -72,9 +77,16 @@ def six_wheels(nw: int = 6) -> ContactProblem:
                           slip_angle=slip_angle(v_x, u_c[:, 1]))
 
 
-def rocker_bogie_wheels(seed: int = 0) -> ContactProblem:
+# issue 15: every feature switch on (shear_state too: moving wheels skip its rows, f = 1)
+FEATURES_ON = {"skid_reversal": True, "combined_slip": True, "front_bulldozing": True,
+               "grouser_height": 0.01, "grouser_count": 24, "shear_state": True}
+SOIL_ON = dataclasses.replace(get_soil("dry_sand"), n1=0.3, n2=0.5, n_beta=0.4)
+
+
+def rocker_bogie_wheels(seed: int = 0, rest: bool = False) -> ContactProblem:
     """The six rocker–bogie wheels (radius and width from models/urdf/rocker_bogie.urdf) at
-    h = 1 ms: sinkage 20–30 mm, slips 0.1–0.5, 8–15 cm/s, a little side slip, roll and sinking."""
+    h = 1 ms: sinkage 20–30 mm, slips 0.1–0.5, 8–15 cm/s, a little side slip, roll and sinking
+    (``rest``: the same wheels creeping at 0.1–1 mm/s, inside the standstill blend)."""
     from rover_sim.model import load_rover
 
     wheels = load_rover(Path(__file__).resolve().parent.parent / "models/urdf/rocker_bogie.urdf").wheels
@@ -83,7 +95,7 @@ def rocker_bogie_wheels(seed: int = 0) -> ContactProblem:
     nw = r.size
     rng = np.random.default_rng(seed)
     s = rng.uniform(0.1, 0.5, nw)
-    v_x = rng.uniform(0.08, 0.15, nw)
+    v_x = rng.uniform(0.08, 0.15, nw) * (0.01 if rest else 1.0)
     omega = v_x / (r * (1 - s))
     u_c = np.zeros((nw, 6))
     u_c[:, 0] = v_x - r * omega
@@ -125,11 +137,21 @@ def main(argv=None) -> int:
                 ("lateral + bulldozing", {"bulldozing": True}, p),
                 ("default, n_quad = 16", {"n_quad": 16}, p),
                 ("rocker-bogie wheels (URDF), h = 1 ms", {}, rb),
-                ("rocker-bogie, bulldozing + rebound 0.3", {"bulldozing": True, "rear_ratio": 0.3}, rb)]
-    for label, params, prob in variants:
-        law = make_law("bekker", params, soil)
-        cm, cl, _ = timed(lambda: law.evaluate(prob, None), repeats)
-        print(f"   {label + f' (n_quad {law.n_quad})':56s} {cm * 1e6:8.1f} {cl * 1e6:8.1f}")
+                ("rocker-bogie, bulldozing + rebound 0.3", {"bulldozing": True, "rear_ratio": 0.3}, rb),
+                ("rocker-bogie, issue-15 features on", FEATURES_ON, rb),
+                ("rocker-bogie, features + n2, n_beta", FEATURES_ON, rb, SOIL_ON),
+                ("rocker-bogie, features, wheels at rest (hold rows)", FEATURES_ON, rocker_bogie_wheels(
+                    rest=True))]
+    base = None
+    for label, params, prob, *sl in variants:
+        law = make_law("bekker", params, sl[0] if sl else soil)
+        st = law.initial_state(prob.nw)
+        cm, cl, _ = timed(lambda: law.evaluate(prob, st), repeats)
+        if label.startswith("rocker-bogie wheels"):
+            base = cm
+        ratio = f"  {cm / base:4.2f}× the rocker-bogie default" if base and label.startswith(
+            "rocker-bogie,") else ""
+        print(f"   {label + f' (n_quad {law.n_quad})':56s} {cm * 1e6:8.1f} {cl * 1e6:8.1f}{ratio}")
     print(f"   first call in this process (compile, or load from Numba's cache): {first * 1e3:.0f} ms")
     law = make_law("bekker", {}, soil)
     med, lo, p90 = timed(lambda: wong_reece(p.z, p.slip, p.r, p.b, soil, beta=p.slip_angle,

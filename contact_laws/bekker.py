@@ -68,6 +68,64 @@ harder skid (s < −0.5, where τ changes sign along the arc with a large ν) or
 points, 1 % with 16 and 0.24 % with 32 (worst case found: z⁺ = 0.99 r, s = −0.75;
 tests/test_bekker_oracle.py).
 
+Features (issue 15).  Each has a switch or parameter whose default is the textbook model above
+(bit for bit: tests/test_terramechanics_features.py), and each is written once, in the row kernel
+:func:`_wong_reece_row`; the scipy-quad oracle (tests/oracles/bekker_reference.py) has each
+integrand written out from the equations below.
+
+* Slip–sinkage on both sides (Ding, Gao, Deng & Tao 2011, J. Terramechanics 48(1) 27–45: n grows
+  with slip; separate drive and skid exponents as the CMU 3d-terramechanics model fits them):
+
+      n = n0 + n1 s  (s ≥ 0),     n = n0 + n2 |s|  (s < 0),     plus  n_β |sin β|
+
+  ``Soil.n1``, ``Soil.n2`` (None: n2 = −n1, the single line n0 + n1 s of before) and
+  ``Soil.n_beta`` (0: off).  n_β |sin β| is this project's form of "sinkage grows with slip
+  angle" (the CMU data: 14 → 23 → 37 mm at β = 0, 30, 60°): a larger n lowers σ at the same
+  depth (depths < 1 m), as the slip term does; the side-wall bulldozing of soil out of the rut is
+  the mechanism (Ishigami 2007), n_β its one-parameter stand-in, to be fitted.
+* Skid shear reversal (Wong & Reece 1967, J. Terramech. 4(2) 7–25, part II, braked wheels):
+  in skid (ν = v/(rω) > 1) the slip velocity r_s ω − v cos θ of the rim is positive in front of
+  the transition angle θ_t, cos θ_t = r_s/(r ν), and negative behind it; the soil is sheared
+  forwards, then unloaded and sheared backwards.  With ``skid_reversal`` the displacement
+  restarts where the slip velocity changes sign:
+
+      j(θ) = r_s (θ_s − θ) − r ν (sin θ_s − sin θ),   θ_s = θ_f (θ ≥ θ_t), θ_t (|θ| < θ_t), −θ_t
+
+  (it is the textbook j for a driven wheel, where the slip velocity never changes sign, and for
+  a locked one, θ_t = π/2 ≥ θ_f).  τ jumps at θ_t, inside a branch of the fixed rule: with 8
+  points the error against quad is up to 2.6 % of ∫|τ| (measured), against 4e-4 elsewhere.  The
+  peak-stress angle stays at (c1 + c2 s) θ_f (Wong & Reece II put it at θ_t; not done).
+* Front bulldozing (``front_bulldozing``): the soil pushed ahead of a sinking or locked wheel
+  resists with the passive earth pressure of the side-wall term over the wheel width at the
+  sinkage z, R_f = b D1 (c z + D2 γ z²/2) (Bekker 1960 / Hegedus, in Ishigami 2007's notation),
+  added to the compaction part F_c (opposes the travel, faded at standstill with it).
+* Combined slip (``combined_slip``, with ``lateral``; Ishigami 2007, and the CMU model): one
+  mobilisation along the local shear displacement (j, j_y) instead of each component in full,
+
+      ρ = sqrt((j/K)² + (j_y/K_y)²),   τ = τ_max,x (1 − e^{−ρ}) j/|j⃗|,   τ_y = τ_max (1 − e^{−ρ}) j_y/|j⃗|
+
+  so the resultant shear at a rim point never exceeds the strength.  The direction is that of
+  the accumulated displacement (the slip velocity integrated along the rim's path; with a
+  uniform slip-velocity direction the two agree).  At β = 0 it is the planar law bit for bit.
+  ∂F_l/∂tan β stays analytic; F_t, F_n and T now depend on β too, and the law takes their
+  derivative by a fourth kernel row (tan β + 1e-6 (1 + |tan β|)).
+* Grousers (``grouser_height`` h_g [m], ``grouser_count`` N_g; Irani, Bauer & Warkentin 2011,
+  J. Terramechanics 48(4) 307–318 model grousers by added soil-mechanics terms; this is the
+  time-averaged form, not their dynamic oscillation): the soil is sheared at the tip circle,
+  r_s = r + h_g (Wong, Theory of Ground Vehicles, §4: the shearing surface of a lugged wheel
+  passes through the lug tips), so j(θ) = r_s(θ_f − θ) − rν(sin θ_f − sin θ) and the shear
+  resultants carry r_s b and r_s² b; and each grouser in the soil pushes a wedge with the Rankine
+  passive thrust of a wall of height h_g whose top is at depth h(θ) (Terzaghi 1943),
+  P = b [K_p γ h_g (h + h_g/2) + 2 c √K_p h_g], K_p = tan²(45° + φ/2), spread over the arc at
+  N_g/(2π) per radian and mobilised by the same 1 − e^{−|j|/K}:
+
+      τ_max,x(θ) = c + σ tan φ + N_g P(θ) / (2π r_s b)
+
+  (the lateral strength keeps c + σ tan φ).  h_g = 0 or N_g = 0 is the smooth wheel bit for bit.
+* Shear displacement as law state (``shear_state``, :class:`BekkerLaw` only: "Holding" in its
+  docstring): the row kernel also returns the strength integrals H_x = r_s b ∫τ_max,x cos θ dθ,
+  H_y = r b ∫τ_max dθ, H_T = r_s² b ∫τ_max,x dθ that a uniformly sheared patch mobilises.
+
 Wheels moving backwards (rω and v negative) are the mirror image: the kernel works with |motion|
 and :class:`BekkerLaw` orients the result (the slip ratio is invariant under reversal); the law
 also fades the tangential force and torque at standstill (seed 001) — see its docstring.
@@ -101,8 +159,7 @@ import numpy as np
 from scipy import special
 
 from . import _jit
-from .base import (MODE_EXPLICIT, SC_OMEGA, SC_SLIP, SC_VX, SC_Z, LawKernel, no_state_advance,
-                   scalars)
+from .base import MODE_EXPLICIT, SC_OMEGA, SC_SLIP, SC_VX, SC_Z, LawKernel, scalars
 from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_int, check_range,
                    param, register)
 from .kinematics import SLIP_EPS
@@ -134,7 +191,10 @@ def _gauss_legendre_01(nq: int) -> tuple[np.ndarray, np.ndarray]:
 # slots of the constant vector ``prm`` the compiled kernels read: the soil's (filled by _rule), then
 # the law's (filled per law in BekkerLaw.__post_init__, 0 for the bare Wong–Reece kernel)
 _N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO, _V0, _DAMP, _DCOEF = range(16)
-_N_PRM = 16
+# issue-15 features: soil slots (_N2, _NB, _KP, filled by _rule) and feature slots (_features: 0 =
+# off, today's law): grouser height and count/(2π), and the switches
+_N2, _NB, _KP, _HG, _GT, _REV, _COMB, _FBULL, _HOLD, _ZETA, _WCOEF = range(16, 27)
+_N_PRM = 27
 
 
 class _Rule(NamedTuple):
@@ -163,6 +223,10 @@ def _rule(soil: Soil, nq: int, rear_ratio: float) -> _Rule:
     prm[[_N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO]] = (
         soil.n, soil.n1, soil.k_c, soil.k_phi, soil.cohesion, math.tan(phi), 1.0 / soil.K,
         1.0 / soil.K_y, soil.c1, soil.c2, D1, D2, soil.density)
+    # skid exponent: n = n0 + n2 |s| for s < 0; n2 = None is today's single line n0 + n1 s
+    prm[_N2] = -soil.n1 if soil.n2 is None else soil.n2
+    prm[_NB] = soil.n_beta
+    prm[_KP] = math.tan(math.pi / 4 + phi / 2) ** 2          # Rankine passive coefficient K_p
     clip = soil.c1 - abs(soil.c2) < _RATIO_MIN or soil.c1 + abs(soil.c2) > _RATIO_MAX
     # tab and prm stay writeable although cached (nothing writes them): Numba's dispatcher takes
     # read-only arrays more slowly
@@ -304,9 +368,14 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
     a = prm[_C1] + prm[_C2] * s
     if clip_ratio:
         a = min(max(a, _RATIO_MIN), _RATIO_MAX)
-    n1 = prm[_N1]
-    n = prm[_N0] + n1 * s if n1 != 0.0 else prm[_N0]
-    kk = (r ** n if n1 != 0.0 else _pow_scalar(r, n)) * (prm[_KC] / b + prm[_KPHI])
+    n1, n2, nb = prm[_N1], prm[_N2], prm[_NB]
+    nvar = n1 != 0.0 or n2 != 0.0 or nb != 0.0           # n varies with s or β
+    n = prm[_N0]
+    if nvar:
+        n = n + (n1 * s if s >= 0.0 else n2 * -s)        # drive / skid slip–sinkage (Ding 2011)
+        if nb != 0.0:
+            n += nb * abs(tan_beta) / math.sqrt(1.0 + tan_beta * tan_beta)   # + n_β |sin β|
+    kk = (r ** n if nvar else _pow_scalar(r, n)) * (prm[_KC] / b + prm[_KPHI])
     pow_near = near and n == n_cache
     nu = 1.0 - s if s >= 0.0 else 1.0 / max(1.0 + s, _SKID_MIN)
     rnu = r * nu
@@ -315,7 +384,28 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
     a_y = abs(rnu * tan_beta) * -prm[_INVKY]
     bull_k = prm[_D2] * 0.5 * prm[_RHO] * gravity
     tan_phi, c, m_inv_K = prm[_TANPHI], prm[_C], -prm[_INVK]
+    # grousers: shear at the tip circle r_s = r + h_g and a passive (Rankine) thrust per grouser
+    h_g, g_t = prm[_HG], prm[_GT]
+    grouser = h_g > 0.0 and g_t > 0.0
+    r_s = r + h_g if grouser else r
+    if grouser:
+        kp = prm[_KP]
+        g_c = g_t * h_g * (2.0 * c * math.sqrt(kp)) / r_s     # cohesion part, Pa
+        g_g = g_t * h_g * kp * prm[_RHO] * gravity / r_s      # weight part per m of depth, Pa/m
+    else:
+        g_c = g_g = 0.0
+    # skid shear reversal (Wong & Reece 1967 II): the slip velocity r_s ω − v cos θ changes sign
+    # at ±θ_t, cos θ_t = r_s/(r ν); the displacement restarts there
+    rev = prm[_REV] != 0.0 and s < 0.0 and rnu > r_s
+    theta_t = math.acos(r_s / rnu) if rev else 0.0
+    if theta_t >= theta_f:
+        rev = False
+    sin_t = math.sin(theta_t)
+    comb = prm[_COMB] != 0.0 and lateral and tan_beta != 0.0
+    hold = prm[_HOLD] != 0.0
+    inv_K2, inv_Ky2 = prm[_INVK] * prm[_INVK], prm[_INVKY] * prm[_INVKY]
     sc = ss = tc = ts = t1 = me = md = be = bd = 0.0
+    hx = hy = ht = 0.0
     for i in range(2 * nq):
         k = nq + i if i < nq else 2 * nq - 1 - i
         th = theta_f * (tab[0, k] + a * tab[1, k])
@@ -332,7 +422,7 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
             if pow_near:
                 Xn = _pow_near(X, C[_X, k], C[_XN, k], n)
             else:
-                Xn = X ** n if n1 != 0.0 else _pow_scalar(X, n)
+                Xn = X ** n if nvar else _pow_scalar(X, n)
             if not near:
                 C[_X, k], C[_XN, k] = X, Xn
             sig = Xn * kk
@@ -340,22 +430,52 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
         else:
             sig = sig_f[i - nq]                          # rear node k mirrors front node i − nq
         tau_max = sig * tan_phi + c
+        tau_xm = tau_max
+        if grouser:
+            hh = ct - cos_f
+            if hh < 0.0:
+                hh = 0.0
+            tau_xm = tau_max + g_c + g_g * (r * hh + 0.5 * h_g)
         dth = theta_f - th                               # θ_f − θ ≥ 0
-        j = dth * r - rnu * (sin_f - st)                 # shear displacement, m
-        xj = abs(j) * m_inv_K
-        if near:
-            ej = _expm1_near(xj, C[_XJ, k], C[_EJ, k])
+        j = dth * r_s - rnu * (sin_f - st)               # shear displacement, m
+        if rev and th < theta_t:
+            if th >= -theta_t:
+                j = (theta_t - th) * r_s - rnu * (sin_t - st)
+            else:
+                j = (-theta_t - th) * r_s - rnu * (-sin_t - st)
+        if comb:
+            jy = dth * rnu * tan_beta                    # Ishigami's j_y, signed
+            jx_k, jy_k = j * prm[_INVK], jy * prm[_INVKY]
+            rho_j = math.sqrt(jx_k * jx_k + jy_k * jy_k)
+            J = math.sqrt(j * j + jy * jy)
+            ej = math.expm1(-rho_j)                      # −(mobilisation)
+            tau = tau_y = dty = 0.0
+            if J > 0.0:
+                tau = -ej * tau_xm * j / J
+                tau_y = -ej * tau_max * jy / J
+                dty = tau_max * ((ej + 1.0) * (jy * inv_Ky2 / rho_j) * (jy / J)
+                                 - ej * (j * j) / (J * J * J)) * dth * rnu
+            me += tau_y * w
+            md += dty * w
         else:
-            ej = math.expm1(xj)
-            C[_XJ, k], C[_EJ, k] = xj, ej
-        tau = math.copysign(ej, j) * tau_max             # Janosi–Hanamoto, odd in j
+            xj = abs(j) * m_inv_K
+            if near:
+                ej = _expm1_near(xj, C[_XJ, k], C[_EJ, k])
+            else:
+                ej = math.expm1(xj)
+                C[_XJ, k], C[_EJ, k] = xj, ej
+            tau = math.copysign(ej, j) * tau_xm          # Janosi–Hanamoto, odd in j
         sw, tw = sig * w, tau * w
         sc += sw * ct
         ss += sw * st
         tc += tw * ct
         ts += tw * st
         t1 += tw
-        if lat:
+        if hold:
+            hx += tau_xm * w * ct
+            hy += tau_max * w
+            ht += tau_xm * w
+        if lat and not (comb and not bulldozing):
             xy = dth * a_y
             if near:
                 ey = _expm1_near(xy, C[_XY, k], C[_EY, k])
@@ -363,9 +483,10 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 ey = math.expm1(xy)                      # −(lateral mobilisation)
                 C[_XY, k], C[_EY, k] = xy, ey
             e4 = (ey + 1.0) * dth
-            mw = tau_max * w
-            me += mw * ey
-            md += mw * e4
+            if not comb:
+                mw = tau_max * w
+                me += mw * ey
+                md += mw * e4
             if bulldozing:
                 hh = ct - cos_f
                 if hh < 0.0:
@@ -376,33 +497,48 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 be += bw * ey
                 bd += bw * e4
     rb = r * b
-    K[0] = tc * rb
+    rsb = r_s * b
+    K[0] = tc * rsb
     K[1] = ss * rb
-    K[3] = (sc + ts) * rb
-    K[4] = t1 * rb * r
+    if prm[_FBULL] != 0.0:                               # front bulldozing, b R_b(z), opposes travel
+        K[1] += b * prm[_D1] * (c * z + bull_k * z * z)
+    K[3] = (sc + ts) * rb if not grouser else sc * rb + ts * rsb
+    K[4] = t1 * rsb * r_s
     K[2] = K[5] = 0.0
     if lat:
-        if lateral and bulldozing:
-            Il, Id = rb * me + be, rb * md + bd
-        elif lateral:
-            Il, Id = rb * me, rb * md
+        sgn = 1.0 if tan_beta > 0.0 else (-1.0 if tan_beta < 0.0 else 0.0)
+        if comb:
+            Il, Id = -rb * me, -rb * md                  # F_l = −r b ∫τ_y dθ, and ∂/∂tan β
+            if bulldozing:
+                Il += sgn * be
+                Id += abs(rnu) * -prm[_INVKY] * bd
         else:
-            Il, Id = be, bd
-        K[2] = (1.0 if tan_beta > 0.0 else (-1.0 if tan_beta < 0.0 else 0.0)) * Il
-        K[5] = abs(rnu) * -prm[_INVKY] * Id
+            if lateral and bulldozing:
+                Il, Id = rb * me + be, rb * md + bd
+            elif lateral:
+                Il, Id = rb * me, rb * md
+            else:
+                Il, Id = be, bd
+            Il = sgn * Il
+            Id = abs(rnu) * -prm[_INVKY] * Id
+        K[2] = Il
+        K[5] = Id
+    K[6] = hx * rsb                                      # hold: r_s b ∫τ_max,x cos θ dθ
+    K[7] = hy * rb                                       #       r b ∫τ_max dθ (lateral)
+    K[8] = ht * rsb * r_s                                #       r_s² b ∫τ_max,x dθ
     return theta_f, a, n
 
 
 @_jit.njit
 def _wong_reece_rows(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ratio, gravity,
                      out):
-    """:func:`_wong_reece_row` for each i of the 1-D arrays z, s, r, b, tan_beta (m,): out (8, m)
-    = F_tau, F_c, F_l, F_n, T, ∂F_l/∂tan β, θ_f, θ_m."""
+    """:func:`_wong_reece_row` for each i of the 1-D arrays z, s, r, b, tan_beta (m,): out (11, m)
+    = F_tau, F_c, F_l, F_n, T, ∂F_l/∂tan β, θ_f, θ_m and the hold sums H_x, H_y, H_T."""
     m = z.shape[0]
     if s.shape[0] != m or r.shape[0] != m or b.shape[0] != m or tan_beta.shape[0] != m or \
-            out.shape[0] != 8 or out.shape[1] != m:
+            out.shape[0] != 11 or out.shape[1] != m:
         raise ValueError("row arrays differ in length")
-    K = np.empty(6)
+    K = np.empty(9)
     sig_f = np.empty(tab.shape[1] // 2)
     C = np.empty((9, tab.shape[1]))
     for i in range(m):
@@ -413,23 +549,53 @@ def _wong_reece_rows(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_r
             out[k, i] = K[k]
         out[6, i] = theta_f
         out[7, i] = a * theta_f
+        for k in range(6, 9):
+            out[k + 2, i] = K[k]
 
 
 def _rows(R: _Rule, z, s, r, b, tan_beta, lateral: bool, bulldozing: bool,
-          gravity: float) -> np.ndarray:
-    """:func:`_wong_reece_rows` on arrays of one shape (z ≥ 0, s in [−1, 1]): (8, m), m = z.size."""
+          gravity: float, prm: np.ndarray | None = None) -> np.ndarray:
+    """:func:`_wong_reece_rows` on arrays of one shape (z ≥ 0, s in [−1, 1]): (11, m), m = z.size.
+    ``prm``: the rule's constants with the feature slots set (:func:`_features`), or R.prm."""
     # copies: a broadcast view, which ascontiguousarray may hand back, is not for Numba to take
     flat = [np.array(a, dtype=float).reshape(-1) for a in (z, s, r, b, tan_beta)]
-    out = np.empty((8, flat[0].size))
-    _wong_reece_rows(*flat, R.tab, R.prm, bool(lateral), bool(bulldozing), R.clip_ratio,
-                     float(gravity), out)
+    out = np.empty((11, flat[0].size))
+    _wong_reece_rows(*flat, R.tab, R.prm if prm is None else prm, bool(lateral), bool(bulldozing),
+                     R.clip_ratio, float(gravity), out)
     return out
+
+
+FEATURES = ("skid_reversal", "combined_slip", "front_bulldozing", "grouser_height",
+            "grouser_count")
+
+
+def _features(R: _Rule, skid_reversal: bool = False, combined_slip: bool = False,
+              front_bulldozing: bool = False, grouser_height: float = 0.0, grouser_count: int = 0,
+              shear_state: bool = False) -> np.ndarray:
+    """The rule's constants with the issue-15 feature slots set (checked; all off: R.prm)."""
+    for name, v in (("skid_reversal", skid_reversal), ("combined_slip", combined_slip),
+                    ("front_bulldozing", front_bulldozing), ("shear_state", shear_state)):
+        if not isinstance(v, (bool, np.bool_)):
+            raise ParameterError(name, f"must be true or false, got {v!r}")
+    check_range("grouser_height", grouser_height, 0.0, 1.0)
+    count = check_int("grouser_count", grouser_count, 0, 1000)
+    if not (skid_reversal or combined_slip or front_bulldozing or shear_state or
+            (grouser_height > 0.0 and count > 0)):
+        return R.prm
+    prm = R.prm.copy()
+    prm[_HG] = float(grouser_height) if count > 0 else 0.0
+    prm[_GT] = count / (2.0 * math.pi) if grouser_height > 0.0 else 0.0
+    prm[_REV], prm[_COMB] = float(bool(skid_reversal)), float(bool(combined_slip))
+    prm[_FBULL], prm[_HOLD] = float(bool(front_bulldozing)), float(bool(shear_state))
+    return prm
 
 
 # ------------------------------------------------------------------------------- Wong–Reece
 def wong_reece(z, s, r, b, soil: Soil, beta=0.0, n_quad: int = N_QUAD_DEFAULT,
                rear_ratio: float = 0.0, lateral: bool = False, bulldozing: bool = False,
-               gravity: float = 9.81) -> dict[str, np.ndarray]:
+               gravity: float = 9.81, *, skid_reversal: bool = False, combined_slip: bool = False,
+               front_bulldozing: bool = False, grouser_height: float = 0.0,
+               grouser_count: int = 0) -> dict[str, np.ndarray]:
     """Wong–Reece wheel forces for arrays of wheels (module docstring for the equations).
 
     ``z`` [m] sinkage (negative counts as 0), ``s`` [-] slip ratio (clipped to [−1, 1]), ``r``,
@@ -438,13 +604,16 @@ def wong_reece(z, s, r, b, soil: Soil, beta=0.0, n_quad: int = N_QUAD_DEFAULT,
     pull [N] with its shear and compaction parts ``F_tau``, ``F_c`` (F_t = F_tau − F_c), ``F_l``
     lateral force [N] (0 unless ``lateral`` or ``bulldozing``), ``F_n`` vertical load carried [N],
     ``T`` resistive torque [N·m], and the angles ``theta_f``, ``theta_m``, ``theta_r`` [rad].
-    Each wheel is one call of :func:`_wong_reece_row`, the kernel the dynamic law runs.
+    Each wheel is one call of :func:`_wong_reece_row`, the kernel the dynamic law runs.  The
+    keyword-only switches are the issue-15 features (module docstring, "Features"); all off (the
+    defaults) is the textbook model above.
     """
     z, s, r, b, beta = np.broadcast_arrays(*(np.atleast_1d(np.asarray(a, dtype=float))
                                              for a in (z, s, r, b, beta)))
     R = _rule(soil, _check_kernel_args(n_quad, rear_ratio), float(rear_ratio))
+    prm = _features(R, skid_reversal, combined_slip, front_bulldozing, grouser_height, grouser_count)
     K = _rows(R, np.maximum(z, 0.0), np.clip(s, -1.0, 1.0), r, b, np.tan(beta), lateral,
-              bulldozing, gravity).reshape((8,) + z.shape)
+              bulldozing, gravity, prm).reshape((11,) + z.shape)
     return {"F_t": K[0] - K[1], "F_tau": K[0], "F_c": K[1], "F_l": K[2], "F_n": K[3], "T": K[4],
             "theta_f": K[6], "theta_m": K[7], "theta_r": -float(rear_ratio) * K[6]}
 
@@ -466,7 +635,8 @@ def stress_distribution(theta, z, s, r, soil: Soil, rear_ratio: float = 0.0, *, 
     z, s, r, b = (np.asarray(a, dtype=float)[..., None] for a in (z, s, r, b))
     s = np.clip(s, -1.0, 1.0)
     cos_f, theta_f, theta_m, theta_r = _angles(np.maximum(z, 0.0), s, r, soil.c1, soil.c2, rear_ratio)
-    n = soil.n + soil.n1 * s
+    n2 = -soil.n1 if soil.n2 is None else soil.n2
+    n = soil.n + np.where(s >= 0.0, soil.n1 * s, n2 * -s)
     kk = r ** n * (soil.k_c / b + soil.k_phi)
     c, tan_phi, K = soil.cohesion, math.tan(soil.friction_angle), soil.K
     front = theta >= theta_m
@@ -484,7 +654,9 @@ def stress_distribution(theta, z, s, r, soil: Soil, rear_ratio: float = 0.0, *, 
 def steady_state(soil: Soil, r: float, b: float, W: float, slips, n_quad: int = N_QUAD_STEADY,
                  rear_ratio: float = 0.0, beta: float = 0.0, lateral: bool = True,
                  bulldozing: bool = False, gravity: float = 9.81, n_theta: int = 61,
-                 rtol: float = 1e-6, max_iter: int = 60) -> dict[str, np.ndarray]:
+                 rtol: float = 1e-6, max_iter: int = 60, *, skid_reversal: bool = False,
+                 combined_slip: bool = False, front_bulldozing: bool = False,
+                 grouser_height: float = 0.0, grouser_count: int = 0) -> dict[str, np.ndarray]:
     """Steady single wheel: for each slip find the sinkage that carries the load, F_n(z, s) = W.
 
     All slips are solved at once: a safeguarded Newton iteration on g(u) = ln F_n(e^u) − ln W
@@ -498,6 +670,12 @@ def steady_state(soil: Soil, r: float, b: float, W: float, slips, n_quad: int = 
     lateral_force_N, theta_f, theta_m, theta_r, converged`` and (ns, n_theta) distributions
     ``theta, sigma, tau`` on a uniform grid over [θ_r, θ_f].  A load the soil cannot carry within
     z ≤ r gives NaN rows with ``converged`` False.
+
+    Features (keyword-only, all off by default: the textbook model): ``skid_reversal``,
+    ``combined_slip``, ``front_bulldozing``, ``grouser_height`` [m] with ``grouser_count``; the
+    soil's ``n1``, ``n2`` (skid exponent) and ``n_beta`` (exponent growth with slip angle) act
+    through ``soil``.  With a slip angle ``beta`` the sinkage is solved with β in the kernel (F_n
+    depends on β through ``n_beta`` and ``combined_slip``).
     """
     slips = np.clip(np.atleast_1d(np.asarray(slips, dtype=float)), -1.0, 1.0)
     check_range("r", r, 0.0, lo_open=True)
@@ -507,17 +685,19 @@ def steady_state(soil: Soil, r: float, b: float, W: float, slips, n_quad: int = 
     ns = slips.size
     log_W = math.log(W)
     lat = bool(lateral or bulldozing) and beta != 0.0
+    prm = _features(R, skid_reversal, combined_slip, front_bulldozing, grouser_height, grouser_count)
     # iteration rows: z and z·e^du (slope) for every slip; the first pass adds z = r (can the soil
     # carry W at all within Wong–Reece's range?)
     rr, bb = np.full(3 * ns, float(r)), np.full(3 * ns, float(b))
     ss = np.concatenate((slips, slips, slips))
-    tbs = np.full(3 * ns, math.tan(beta) if lat else 0.0)
+    beta_in = lat or (soil.n_beta != 0.0 and beta != 0.0)   # n_β: F_n depends on β too
+    tbs = np.full(3 * ns, math.tan(beta) if beta_in else 0.0)
     z0 = min(max(bekker_static_sinkage(W, r, b, soil), 1e-6 * r), 0.5 * r) if soil.n < 3 else 0.1 * r
     u = np.full(ns, math.log(z0))
     u_lo = np.full(ns, math.log(1e-9 * r))
     u_hi = np.full(ns, math.log(r))
     du_fd = 1e-7
-    opts = (lat and lateral, lat and bulldozing, gravity)
+    opts = (lat and lateral, lat and bulldozing, gravity, prm)
     K = _rows(R, np.exp(np.concatenate((u, u + du_fd, u_hi))), ss, rr, bb, tbs, *opts)
     carried = K[3, 2 * ns:] >= W
     m = 2 * ns
@@ -537,7 +717,7 @@ def steady_state(soil: Soil, r: float, b: float, W: float, slips, n_quad: int = 
         K = _rows(R, np.exp(np.concatenate((u, u + du_fd))), ss[:m], rr[:m], bb[:m], tbs[:m], *opts)
     ok &= carried
     z = np.where(ok, np.exp(u), np.nan)
-    F_tau, F_c, F_l, F_n, T, _, theta_f, theta_m = K[:, :ns]
+    F_tau, F_c, F_l, F_n, T, _, theta_f, theta_m = K[:8, :ns]
     theta_r = -float(rear_ratio) * theta_f
     theta = theta_r[:, None] + (theta_f - theta_r)[:, None] * np.linspace(0, 1, n_theta)
     sigma, tau = stress_distribution(theta, np.where(ok, z, 0.0), slips, float(r), soil, rear_ratio,
@@ -630,7 +810,7 @@ def _law_rows(Kd, a_tau, a_c, r, O):
 
 @_jit.njit
 def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm, lateral,
-                       bulldozing, clip_ratio, lam, G, ext):
+                       bulldozing, clip_ratio, lam, G, ext, st):
     """:meth:`BekkerLaw.evaluate` (its docstring has the equations): lam (nw, 6), G (nw, 6, 6) and
     the extras rows ext (5, nw) of ``_EXTRAS``, all written, wheel by wheel."""
     nw = z.shape[0]
@@ -643,7 +823,14 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
     eps2 = SLIP_EPS * SLIP_EPS
     v0 = prm[_V0]
     c_zk = prm[_DCOEF] / math.sqrt(max(gravity, 1e-12))
-    K = np.empty((3, 6))            # kernel rows (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds)
+    hold = prm[_HOLD] != 0.0
+    if hold and st.shape[0] != 2 * nw:
+        raise ValueError("bekker shear_state: the state must hold 2 entries per wheel")
+    # F_t, F_n, T depend on tan β too with combined slip or n_β: a fourth row (z⁺, s, tb + dtb)
+    tb_dep = (prm[_COMB] != 0.0 and lateral) or prm[_NB] != 0.0
+    # rows (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds), (z⁺, s, tb + dtb); with shear_state and f < 1 the
+    # hold strength at (z⁺, 0) and (z⁺ + dz, 0)
+    K = np.empty((6, 9))
     Kd = np.empty((3, 5))           # F_tau, F_c, F_l, F_n, T and their ∂/∂z, ∂/∂s
     O = np.empty((3, 4))            # F_t, F_l, F_n, M_l and their ∂/∂z, ∂/∂s
     sig_f = np.empty(tab.shape[1] // 2)
@@ -716,12 +903,122 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
             b_vx = dFl_dtb * (-tb * vx / Dl)             # ∂F_l/∂v_x through β_C
             G[i, 1, 0] += b_vx
             G[i, 1, 4] += b_vx * ri
+        if tb_dep:
+            dtb = 1e-6 * (1.0 + abs(tb))
+            _wong_reece_row(z_p, s, ri, bi, tb + dtb, tab, prm, lateral, bulldozing, clip_ratio,
+                            gravity, K[3], sig_f, C, True, n)
+            d_tau, d_c = (K[3, 0] - K[0, 0]) / dtb, (K[3, 1] - K[0, 1]) / dtb
+            d_Ft = d_tau * a_tau + d_c * a_c
+            d_Fn = (K[3, 3] - K[0, 3]) / dtb
+            d_Ml = d_Ft * ri - (K[3, 4] - K[0, 4]) / dtb * a_tau
+            for row in (0, 2, 4):
+                dv = (d_Ft if row == 0 else (d_Fn if row == 2 else d_Ml)) / Dl
+                G[i, row, 1] += dv
+                bx = dv * (-tb * vx / Dl)
+                G[i, row, 0] += bx
+                G[i, row, 4] += bx * ri
+        F_l = O[0, 1]
+        if hold and f < 1.0:
+            # the strength a stopped wheel holds with is taken at s = 0: the slip of a wheel at
+            # rest is the regularisation's, and through σ(s) it would act as a steep dashpot
+            _wong_reece_row(z_p, 0.0, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
+                            gravity, K[4], sig_f, C, True, math.nan)
+            _wong_reece_row(z_p + dz, 0.0, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
+                            gravity, K[5], sig_f, C, True, math.nan)
+            F_l = _hold_rows(h, gravity, prm, K, dz, st[2 * i], st[2 * i + 1],
+                             u_c[i, 0], u_c[i, 1], f, df_q * vx, df_q * ri * (vx + V), ri, bi, zi,
+                             O, G[i])
         F_n = O[0, 2] - c_z * v_n
         if F_n > 0.0:
             lam[i, 2] = F_n
         else:                                            # a clipped normal force has no derivative
             G[i, 2, :] = 0.0
-        lam[i, 0], lam[i, 1], lam[i, 4] = O[0, 0], O[0, 1], O[0, 3]
+        lam[i, 0], lam[i, 1], lam[i, 4] = O[0, 0], F_l, O[0, 3]
+
+
+@_jit.njit(inline=True)
+def _hold_gain(jx, jy, inv_K, inv_Ky):
+    """g = m(ρ) j/|j| with m = 1 − exp(−ρ), ρ = sqrt((j_x/K)² + (j_y/K_y)²), and ∂g/∂j (2×2)."""
+    ax, ay = jx * inv_K, jy * inv_Ky
+    rho = math.sqrt(ax * ax + ay * ay)
+    J = math.sqrt(jx * jx + jy * jy)
+    if J == 0.0:
+        return 0.0, 0.0, inv_K, 0.0, 0.0, inv_Ky
+    m = -math.expm1(-rho)
+    e = 1.0 - m
+    ux, uy = jx / J, jy / J
+    J3 = J * J * J
+    d_rho_x, d_rho_y = jx * inv_K * inv_K / rho, jy * inv_Ky * inv_Ky / rho
+    gx, gy = m * ux, m * uy
+    return (gx, gy, e * d_rho_x * ux + m * jy * jy / J3, e * d_rho_y * ux - m * jx * jy / J3,
+            e * d_rho_x * uy - m * jx * jy / J3, e * d_rho_y * uy + m * jx * jx / J3)
+
+
+@_jit.njit
+def _hold_rows(h, gravity, prm, K, dz, jx0, jy0, v_t, v_l, f, f_vt, f_wl, r, b, z, O, Gi):
+    """Shear-displacement state (law docstring, "Holding"): blend the rolling forces of O (F_t,
+    F_l, M_l, already in O[0] and Gi) with the hold forces of the patch displacement j⁺ = j +
+    h (−v_t, v_l), weight 1 − f; adds their derivatives to Gi; returns the blended F_l.  K rows
+    4 and 5: the hold strength integrals at (z⁺, 0) and (z⁺ + dz, 0)."""
+    inv_K, inv_Ky = prm[_INVK], prm[_INVKY]
+    w = 1.0 - f
+    # end-of-step displacement, linearised: the patch takes the share w of the rim's motion (the
+    # rolling law carries the rest; bekker_advance)
+    jx, jy = jx0 - h * w * v_t, jy0 + h * w * v_l
+    gx, gy, gxx, gxy, gyx, gyy = _hold_gain(jx, jy, inv_K, inv_Ky)
+    Ax, Ay, AT = K[4, 6], K[4, 7], K[4, 8]
+    # the strength integrals move with z⁺ (∂z⁺/∂v_n = −h)
+    ax_z, ay_z, at_z = (K[5, 6] - Ax) / dz, (K[5, 7] - Ay) / dz, (K[5, 8] - AT) / dz
+    # damping of the patch spring, c = 2ζ sqrt(k m): k its tangent stiffness at the start-of-step
+    # j, m = W(z)/g with W(z) the closed-form zero-slip load at the start-of-step z (as c_z): both
+    # independent of u_c, so that G needs only −c
+    _, _, kxx, _, _, kyy = _hold_gain(jx0, jy0, inv_K, inv_Ky)
+    W = prm[_WCOEF] * math.sqrt(2.0 * r) * (prm[_KC] + b * prm[_KPHI]) * z ** (prm[_N0] + 0.5)
+    m_w = W / max(gravity, 1e-12)
+    zeta = prm[_ZETA]
+    c_x = 2.0 * zeta * math.sqrt(max(Ax * kxx, 0.0) * m_w)
+    c_y = 2.0 * zeta * math.sqrt(max(Ay * kyy, 0.0) * m_w)
+    Hx = Ax * gx - c_x * v_t                             # hold F_t
+    Hy = -Ay * gy - c_y * v_l                            # hold F_l
+    HT = AT * gx                                         # hold soil torque
+    F_t0, F_l0, M_l0 = O[0, 0], O[0, 1], O[0, 3]
+    # rolling part times f: F_t, M_l rows already carry f through a_tau except their compaction
+    # part, which has its own factor g of |v_x|: only the shear part moves to the hold, so the
+    # blend is F_t = F_t,roll + w H_x, T = T_roll + w H_T (F_tau already faded by f)
+    # ∂j⁺/∂(v_t, v_l, ω_l), w = 1 − f(v_t, ω_l) included
+    jx_vt, jx_wl = -h * w + h * v_t * f_vt, h * v_t * f_wl
+    jy_vt, jy_vl, jy_wl = -h * v_l * f_vt, h * w, -h * v_l * f_wl
+    dHx_vt = Ax * (gxx * jx_vt + gxy * jy_vt) - c_x
+    dHx_vl = Ax * gxy * jy_vl
+    dHx_wl = Ax * (gxx * jx_wl + gxy * jy_wl)
+    dHy_vt = -Ay * (gyx * jx_vt + gyy * jy_vt)
+    dHy_vl = -Ay * gyy * jy_vl - c_y
+    dHy_wl = -Ay * (gyx * jx_wl + gyy * jy_wl)
+    dHT_vt = AT * (gxx * jx_vt + gxy * jy_vt)
+    dHT_vl = AT * gxy * jy_vl
+    dHT_wl = AT * (gxx * jx_wl + gxy * jy_wl)
+    # ∂H/∂A, the damping's c ∝ sqrt(A) included
+    hx_a = gx - (0.5 * c_x * v_t / Ax if Ax > 0.0 else 0.0)
+    hy_a = -gy - (0.5 * c_y * v_l / Ay if Ay > 0.0 else 0.0)
+    dHx_vn, dHy_vn, dHT_vn = -h * hx_a * ax_z, -h * hy_a * ay_z, -h * gx * at_z
+    O[0, 0] = F_t0 + w * Hx
+    O[0, 3] = M_l0 + r * w * Hx - w * HT
+    Gi[0, 0] += w * dHx_vt - Hx * f_vt
+    Gi[0, 1] += w * dHx_vl
+    Gi[0, 2] += w * dHx_vn
+    Gi[0, 4] += w * dHx_wl - Hx * f_wl
+    Gi[4, 0] += r * (w * dHx_vt - Hx * f_vt) - (w * dHT_vt - HT * f_vt)
+    Gi[4, 1] += r * w * dHx_vl - w * dHT_vl
+    Gi[4, 2] += r * w * dHx_vn - w * dHT_vn
+    Gi[4, 4] += r * (w * dHx_wl - Hx * f_wl) - (w * dHT_wl - HT * f_wl)
+    # lateral: F_l = f F_l,roll + w H_y
+    for c in range(6):
+        Gi[1, c] *= f
+    Gi[1, 0] += F_l0 * f_vt + w * dHy_vt - Hy * f_vt
+    Gi[1, 1] += w * dHy_vl
+    Gi[1, 2] += w * dHy_vn
+    Gi[1, 4] += F_l0 * f_wl + w * dHy_wl - Hy * f_wl
+    return f * F_l0 + w * Hy
 
 # ------------------------------------------------------------------------------------ the law
 @register("bekker")
@@ -776,6 +1073,41 @@ class BekkerLaw(ContactLaw):
     a roll rate ω_t the rim point slides sideways at v_y + r ω_t, and that is what shears the soil;
     with the centre's β the side force could push along the rim's motion (positive work).
 
+    Holding (``shear_state``; issue 15).  Janosi–Hanamoto on the slip *ratio* cannot hold a
+    stopped wheel: at rest s is the regularisation's and the standstill factor fades the shear, so
+    a parked rover creeps.  With the shear state the law keeps, per wheel, the shear displacement
+    of its contact patch j = (j_t, j_l) [m] (as Chrono's SCM keeps one per node; here one per
+    wheel), integrated from the share 1 − f of the rim point's velocity that the rolling law
+    does not carry (else both would carry one load, and the patch spring, loaded while the
+    wheel crept, would kick the rover back when f drops) and renewed as the wheel travels
+    (:func:`bekker_advance`):
+
+        j_t ← (j_t − h (1−f) v_t) / (1 + h R),   j_l ← (j_l + h (1−f) v_l) / (1 + h R),
+        R = |v_x|/L + |v_l|/b
+
+    (L = max(r sin θ_f, 0.01 r) the contact length; a wheel out of contact starts from 0).  The
+    patch resists with the same Janosi–Hanamoto law on the strength integrals of the rim
+    (module docstring, Features: H_x, H_y, H_T, taken at s = 0 — the slip of a wheel at rest is
+    the regularisation's) and one elliptic mobilisation m = 1 − exp(−sqrt((j_t/K)² + (j_l/K_y)²))
+    along j, at the linearly implicit j⁺ = j + h(1 − f)(−v_t, v_l), with a damper c = 2ζ sqrt(k W/g)
+    (k the patch's tangent stiffness at the start-of-step j, W(z) the closed-form load of the
+    vertical damping, ζ = ``shear_damping_ratio``):
+
+        F_t += (1 − f) (H_x m j_t/|j| − c_t v_t),   T_axle += (1 − f) H_T m j_t/|j|,
+        F_l  = f F_l,roll + (1 − f) (−H_y m j_l/|j| − c_l v_l)
+
+    f the standstill factor of the wheel's speed: the rolling law above ``standstill_speed``, the
+    patch spring at rest.  So a stopped wheel holds any tangential load below m(L/K) H_x — the
+    soil's strength over the patch — and slides at the strength beyond it
+    (tests/test_parking.py: the rocker–bogie held on 20° of dry sand creeps < 1 mm/min; on 34°
+    it slides).  Between rest and ``standstill_speed`` the rolling law's locked-wheel shear,
+    faded by f, acts as a steep dashpot (the regularised slip rises from 0 to −1 within
+    millimetres per second), so the hold builds while the wheel creeps at f·F_roll ≈ load:
+    with the default 5 mm/s that takes tens of seconds; 0.02–0.05 m/s lets it build in a few
+    (wheels that drive turn at rω ≫ that, where f = 1).  The spring returns what it stores:
+    with ``shear_state`` the tangential power is not ≤ 0 at every instant (elastic soil).
+    Off (the default), the state is empty and the law is today's.
+
     Derivative G = ∂lam_w/∂u_c (rows/cols 0 v_t, 1 v_l, 2 v_n, 3 ω_t, 4 ω_l).  u_c enters through
     z⁺ (∂z⁺/∂v_n = −h), the slip s(v_x, rω) with v_x = v_t + r ω_l, the lateral slip tan β_C, the
     standstill factors and the damping.  ∂/∂z and ∂/∂s of the kernel are forward differences
@@ -801,6 +1133,18 @@ class BekkerLaw(ContactLaw):
     standstill_speed: float = param(0.005, "m/s",
                                     "below this speed (of the wheel, and of its centre for the "
                                     "compaction part) F_t and the soil torque fade smoothly to 0")
+    skid_reversal: bool = param(False, "-", "skid: shear restarts where the slip velocity "
+                                            "reverses, θ_t (Wong & Reece 1967 part II)")
+    combined_slip: bool = param(False, "-", "shear along the local shear displacement (j_x, j_y), "
+                                            "one mobilisation for both (Ishigami 2007; CMU model)")
+    front_bulldozing: bool = param(False, "-", "front bulldozing resistance b·R_b(z) of a sinking "
+                                               "or locked wheel")
+    grouser_height: float = param(0.0, "m", "grouser height h_g (0: smooth wheel)")
+    grouser_count: int = param(0, "-", "number of grousers around the rim (0: smooth wheel)")
+    shear_state: bool = param(False, "-", "shear displacement of the contact patch as law state: "
+                                          "a stopped wheel holds up to the soil's strength")
+    shear_damping_ratio: float = param(1.0, "-", "damping ratio ζ of the patch spring (shear_state): "
+                                                 "c = 2ζ sqrt(k W/g)")
 
     uses_soil = True
     dissipative = True
@@ -814,7 +1158,11 @@ class BekkerLaw(ContactLaw):
                 raise ParameterError(name, f"must be true or false, got {getattr(self, name)!r}")
         check_range("damping_ratio", self.damping_ratio, 0.0, 100.0)
         check_range("damping", self.damping, 0.0)
+        check_range("shear_damping_ratio", self.shear_damping_ratio, 0.0, 100.0)
         check_range("standstill_speed", self.standstill_speed, 0.0, 10.0, lo_open=True)
+        object.__setattr__(self, "grouser_height", float(self.grouser_height)
+                           if isinstance(self.grouser_height, (int, float, np.integer, np.floating))
+                           and not isinstance(self.grouser_height, bool) else self.grouser_height)
         # derived constants, not parameters (not dataclass fields: excluded from eq/hash/repr)
         object.__setattr__(self, "_rule", _rule(self.soil, self.n_quad, float(self.rear_ratio)))
         n, a = self.soil.n, min(max(self.soil.c1, _RATIO_MIN), _RATIO_MAX)
@@ -824,20 +1172,61 @@ class BekkerLaw(ContactLaw):
         rho = (1.0 - special.betainc(0.5, n + 1.0, a * a)) / (1.0 - a)
         object.__setattr__(self, "_damp_coef",
                            2.0 * self.damping_ratio * rho * I_n * math.sqrt(2.0 * (n + 0.5)))
-        prm = self._rule.prm.copy()          # the soil's slots, and this law's
+        prm = _features(self._rule, **self.features(), shear_state=self.shear_state).copy()
+        object.__setattr__(self, "grouser_count", check_int("grouser_count", self.grouser_count, 0))
         prm[_V0], prm[_DAMP], prm[_DCOEF] = self.standstill_speed, self.damping, self._damp_coef
+        prm[_ZETA], prm[_WCOEF] = self.shear_damping_ratio, rho * I_n
         object.__setattr__(self, "_jit_tab", self._rule.tab)
         object.__setattr__(self, "_jit_prm", prm)
         flags = [float(bool(self.lateral)), float(bool(self.bulldozing)), float(self._rule.clip_ratio)]
         object.__setattr__(self, "_kernel", LawKernel(
-            bekker_evaluate, no_state_advance, MODE_EXPLICIT,
-            np.concatenate([self._jit_prm, flags]), self._jit_tab))
+            bekker_evaluate, bekker_advance, MODE_EXPLICIT,
+            np.concatenate([self._jit_prm, flags]), self._jit_tab, 2 if self.shear_state else 0))
 
-    def steady_state(self, r: float, b: float, W: float, slips, gravity: float = 9.81):
+    def features(self) -> dict[str, Any]:
+        """The issue-15 feature switches of this law, as :func:`steady_state` takes them."""
+        return {k: getattr(self, k) for k in FEATURES}
+
+    def steady_state(self, r: float, b: float, W: float, slips, gravity: float = 9.81, **kw):
         """:func:`steady_state` with this law's soil and options (``rover-sim wheel`` asks a law
-        for this method: the optional steady-state hook of :class:`~contact_laws.base.ContactLaw`)."""
-        return steady_state(self.soil, r, b, W, slips, rear_ratio=self.rear_ratio,
-                            lateral=self.lateral, bulldozing=self.bulldozing, gravity=gravity)
+        for this method: the optional steady-state hook of :class:`~contact_laws.base.ContactLaw`).
+        ``kw`` (``beta``, a feature ...) overrides the law's own."""
+        opts = dict(rear_ratio=self.rear_ratio, lateral=self.lateral, bulldozing=self.bulldozing,
+                    gravity=gravity, **self.features())
+        opts.update(kw)
+        return steady_state(self.soil, r, b, W, slips, **opts)
+
+    # -------------------------------------------------------------- state (shear_state only)
+    def initial_state(self, nw: int):
+        """The patch shear displacements (nw, 2) [m] (j_t, j_l), zero: only with shear_state."""
+        return np.zeros((int(nw), 2)) if self.shear_state else None
+
+    def pack_state(self, state, nw: int) -> np.ndarray:
+        if not self.shear_state:
+            return np.zeros(0)
+        return np.array(state, dtype=float).reshape(2 * nw)
+
+    def unpack_state(self, st, nw: int):
+        if not self.shear_state:
+            return None
+        return np.array(st, dtype=float).reshape(nw, 2)
+
+    def advance(self, problem: ContactProblem, state: Any, u_next: np.ndarray,
+                lam_applied: np.ndarray) -> Any:
+        if not self.shear_state:
+            return state
+        nw = problem.nw
+        sc = scalars(problem)
+        r = np.ascontiguousarray(np.broadcast_to(np.asarray(problem.r, dtype=float), (nw,)))
+        st = self.pack_state(state, nw)
+        st_next = np.empty_like(st)
+        b = np.ascontiguousarray(np.broadcast_to(np.asarray(problem.b, dtype=float), (nw,)))
+        bekker_advance(float(problem.h), self._kernel.prm, self._jit_tab, r, b, sc,
+                       np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
+                       np.ascontiguousarray(problem.u_c, dtype=float),
+                       np.ascontiguousarray(u_next, dtype=float),
+                       np.ascontiguousarray(lam_applied, dtype=float), st, st_next)
+        return st_next.reshape(nw, 2)
 
     def damping_coefficient(self, z, r, b, gravity: float = 9.81):
         """c_z [N·s/m] per wheel at sinkage z [m]: ``damping + 2ζ sqrt(k W / g)``.
@@ -870,7 +1259,8 @@ class BekkerLaw(ContactLaw):
                            np.ascontiguousarray(problem.u_c, dtype=float), sc[SC_SLIP], sc[SC_VX],
                            sc[SC_OMEGA], np.ascontiguousarray(problem.in_contact, dtype=np.bool_),
                            self._jit_tab, self._jit_prm, self.lateral, self.bulldozing,
-                           self._rule.clip_ratio, lam, G, ext)
+                           self._rule.clip_ratio, lam, G, ext, self.pack_state(state, nw)
+                           if self.shear_state else _NO_STATE)
         return LawOutput(lam_w=lam, G=G, extras=dict(zip(_EXTRAS, ext)))
 
 
@@ -881,5 +1271,42 @@ def bekker_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, 
     ext = np.empty((5, sc.shape[1]))
     _bekker_law_kernel(h, g, r, b, sc[SC_Z], u_c, sc[SC_SLIP], sc[SC_VX], sc[SC_OMEGA], inc, tab,
                        prm, prm[_N_PRM] != 0.0, prm[_N_PRM + 1] != 0.0, prm[_N_PRM + 2] != 0.0,
-                       lam, G, ext)
+                       lam, G, ext, st)
+    return 0
+
+
+_NO_STATE = np.zeros(0)
+
+
+@_jit.njit
+def bekker_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next):
+    """``LawKernel.advance`` of :class:`BekkerLaw`: the patch shear displacement (shear_state),
+
+        j_t ← (j_t − h w v_t⁺) / (1 + h R),   j_l ← (j_l + h w v_l⁺) / (1 + h R),
+        R = |v_x⁺| / L + |v_l⁺| / b,   L = max(r sin θ_f, 0.01 r),   w = 1 − f⁺
+
+    (v⁺ of the rim point at the end of the step, f⁺ the standstill factor of the wheel's speed
+    then: the patch is sheared by the share of the motion the rolling law does not carry; R
+    renews the soil under the patch as the wheel travels a contact length; a wheel out of
+    contact starts again from 0).  Without shear_state
+    the state is empty and nothing happens."""
+    if prm[_HOLD] == 0.0:
+        return 0
+    nw = sc.shape[1]
+    for i in range(nw):
+        if not inc[i]:
+            st_next[2 * i] = 0.0
+            st_next[2 * i + 1] = 0.0
+            continue
+        ri = r[i]
+        cos_f = min(max(1.0 - max(sc[SC_Z, i], 0.0) / ri, 0.0), 1.0)
+        L = max(ri * math.sqrt(1.0 - cos_f * cos_f), 0.01 * ri)
+        v_t, v_l = u_next[i, 0], u_next[i, 1]
+        V = ri * u_next[i, 4]
+        v_x = v_t + V
+        R = abs(v_x) / L + abs(v_l) / max(b[i], 1e-9)
+        # the patch takes the share 1 − f of the motion: f of it the rolling law carries
+        w = 1.0 - _standstill_scalar(math.sqrt(v_x * v_x + V * V), prm[_V0])[0]
+        st_next[2 * i] = (st[2 * i] - h * w * v_t) / (1.0 + h * R)
+        st_next[2 * i + 1] = (st[2 * i + 1] + h * w * v_l) / (1.0 + h * R)
     return 0

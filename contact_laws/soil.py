@@ -60,7 +60,9 @@ class Soil:
     K_y: float | None = None    # m, lateral shear deformation modulus; None → K
     c1: float = 0.43            # -, theta_m = (c1 + c2 s) theta_f
     c2: float = 0.32            # -
-    n1: float = 0.0             # -, slip-dependent exponent n(s) = n + n1 s
+    n1: float = 0.0             # -, slip-dependent exponent n(s) = n + n1 s (driving, s ≥ 0)
+    n2: float | None = None     # -, skid side n(s) = n + n2 |s| (s < 0); None → −n1 (one line)
+    n_beta: float = 0.0         # -, exponent growth with slip angle: n += n_beta |sin β|
     density: float = 1600.0     # kg/m³, bulk density (bulldozing)
     notes: str = ""             # which values are typical choices rather than measurements
     # law-specific constants; excluded from the hash so a Soil (and a law holding it) stays hashable
@@ -91,6 +93,10 @@ class Soil:
         _check("c2", self.c2, lo=-1.0, hi=1.0)
         # n(s) = n + n1 s must stay > 0 for every s in [-1, 1]
         _check("n1", self.n1, lo=-self.n, hi=self.n, lo_open=True, hi_open=True)
+        if self.n2 is not None:    # n + n2 |s| > 0 on the skid side
+            _check("n2", self.n2, lo=-self.n, hi=10.0 * self.n, lo_open=True)
+            object.__setattr__(self, "n2", float(self.n2))
+        _check("n_beta", self.n_beta, lo=0.0, hi=10.0 * self.n)
         _check("density", self.density, lo=0.0, lo_open=True)
         as_floats(self, _NUMERIC)   # one type for every value (a TOML integer such as n = 1 included)
 
@@ -99,7 +105,8 @@ class Soil:
         return self.k_c / b + self.k_phi
 
 
-_NUMERIC = ("n", "k_c", "k_phi", "cohesion", "friction_angle", "K", "K_y", "c1", "c2", "n1", "density")
+_NUMERIC = ("n", "k_c", "k_phi", "cohesion", "friction_angle", "K", "K_y", "c1", "c2", "n1",
+            "n_beta", "density")
 
 
 def _check(name: str, value: Any, lo: float | None = None, hi: float | None = None,
@@ -166,6 +173,21 @@ PRESETS: dict[str, Soil] = {s.name: s for s in (
                "k_y = 0.020 beta + 0.013, as reproduced by public re-implementations; the beta "
                "dependence is not modelled), c1 = 0.40, c2 = 0.15 likewise; density 1600 kg/m³ is "
                "a typical choice."),
+    Soil(name="mars_regolith",
+         source="strength and density: Viking 'crusty to cloddy' material (Moore, Hutton, Clow & "
+                "Spitzer 1987, 'Physical properties of the surface materials at the Viking landing "
+                "sites on Mars', USGS Professional Paper 1389): c = 1.1 kPa, phi = 30.8 deg, bulk "
+                "density 1400 kg/m³; pressure–sinkage n, k_c, k_phi and Janosi K: the planetary "
+                "soil simulant of Ding et al. 2011, J. Terramechanics 48(1) 27–45, Table 2 (n = 1.1, "
+                "k_c = 15.6 kN/m^(n+1), k_phi = 2407.4 kN/m^(n+2), K = 9.7–13.1 mm)",
+         n=1.1, k_c=15.6e3, k_phi=2407.4e3, cohesion=1.1e3, friction_angle=math.radians(30.8),
+         K=0.011, density=1400.0,
+         notes="No in-situ Bekker moduli exist for Mars: n, k_c, k_phi and K are those measured on "
+               "a terrestrial planetary-rover simulant (Ding 2011), c and phi the Viking "
+               "crusty-to-cloddy values (Moore 1987; ±0.8 kPa, ±2.4 deg), density the middle of "
+               "that unit's 1.4 ± 0.2 g/cm³.  K = 11 mm is the middle of Ding's 9.7–13.1 mm; "
+               "K_y = K, c1 = 0.43, c2 = 0.32 (Wong–Reece) and n1 = 0 are typical choices, not "
+               "measurements."),
     Soil(name="azimi_2013",
          source="Azimi, Kövecses & Angeles 2013, IEEE T-RO 29(5) 1271 (seed 000), comparison soil; "
                 "values as given in the project brief (the seed excerpt has no table)",
@@ -201,7 +223,7 @@ class SoilFileError(ValueError):
 
 
 _REQUIRED = ("n", "k_c", "k_phi", "cohesion", "friction_angle_deg", "K")
-_OPTIONAL_NUM = ("c1", "c2", "n1", "density", "K_y")
+_OPTIONAL_NUM = ("c1", "c2", "n1", "n2", "n_beta", "density", "K_y")
 _OPTIONAL_STR = ("name", "source", "notes")
 _ALLOWED = set(_REQUIRED) | set(_OPTIONAL_NUM) | set(_OPTIONAL_STR) | {"extras"}
 
@@ -273,6 +295,10 @@ def soil_to_mapping(soil: Soil) -> dict[str, Any]:
                            "friction_angle_deg": math.degrees(soil.friction_angle), "K": soil.K,
                            "K_y": soil.K_y, "c1": soil.c1, "c2": soil.c2, "n1": soil.n1,
                            "density": soil.density, "notes": soil.notes}
+    if soil.n2 is not None:
+        out["n2"] = soil.n2
+    if soil.n_beta != 0.0:
+        out["n_beta"] = soil.n_beta
     if soil.extras:
         out["extras"] = dict(soil.extras)
     return out

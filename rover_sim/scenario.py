@@ -155,6 +155,10 @@ class ModelSpec:
                                          "collision cylinder along its axis)", kind="str_list")
     wheel_radius: float | None = key(None, "override every wheel's radius", "m", lo=0.0, lo_open=True)
     wheel_width: float | None = key(None, "override every wheel's width", "m", lo=0.0, lo_open=True)
+    grouser_height: float | None = key(None, "grouser height of every wheel (laws that model "
+                                       "grousers: bekker)", "m", lo=0.0, hi=1.0)
+    grouser_count: int | None = key(None, "grousers around each wheel's rim (with grouser_height)",
+                                    kind=int, lo=0, hi=1000)
 
 
 TERRAIN_KINDS = ("flat", "slope", "rough", "heightmap")
@@ -496,9 +500,19 @@ def _commands(items: Any, err, base_dir: str) -> tuple[CommandSpec, ...]:
     return tuple(out)
 
 
-def _law(contact: ContactSpec, soil: Soil | None, err) -> ContactLaw:
+def _law(contact: ContactSpec, soil: Soil | None, err, model: ModelSpec | None = None) -> ContactLaw:
+    params = dict(contact.params)
+    if model is not None:   # [model] grousers reach a law that has them, unless [contact.params] set them
+        from contact_laws.base import get_law
+        try:
+            names = {f.name for f in dataclasses.fields(get_law(contact.law))}
+        except ParameterError:
+            names = set()
+        for k in ("grouser_height", "grouser_count"):
+            if getattr(model, k) is not None and k in names:
+                params.setdefault(k, getattr(model, k))
     try:
-        return make_law(contact.law, contact.params, soil)
+        return make_law(contact.law, params, soil)
     except ParameterError as exc:
         problem = str(exc)[len(exc.field) + 2:]
         if exc.field == "law":
@@ -549,7 +563,7 @@ def scenario_from_dict(raw: Mapping[str, Any], file: str = "<scenario>",
         raise err("sim.dt", f"must be <= sim.duration ({sim.duration:g} s), got {sim.dt:g}")
     if testbed is not None and testbed.min_time > testbed.max_time:
         raise err("testbed.min_time", f"must be <= max_time ({testbed.max_time:g} s)")
-    law = _law(contact, soil.soil, err)
+    law = _law(contact, soil.soil, err, model)
     scn = Scenario(file, name, description, model, terrain, soil, contact, sim, initial, commands,
                    testbed, record, law, raw)
     make_terrain(scn)  # a height map is read and checked now, not at the first step

@@ -711,7 +711,7 @@ def _specialise(name: str, evaluate, advance, pre, solve, use_G: bool):
     return njit(fn)
 
 
-step_bekker = _specialise("step_bekker", _bekker.bekker_evaluate, _base.no_state_advance,
+step_bekker = _specialise("step_bekker", _bekker.bekker_evaluate, _bekker.bekker_advance,
                           _no_dynamics, _solve_plain, True)
 step_elastoplastic = _specialise("step_elastoplastic", _elastoplastic.elastoplastic_evaluate,
                                  _elastoplastic.elastoplastic_advance, _no_dynamics, _solve_plain,

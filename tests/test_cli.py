@@ -104,7 +104,7 @@ def test_run_summary_and_meta(tmp_path, capsys):
     assert meta["floating"] is True
     assert meta["wheel_radius"] == [0.125] * 6
     assert any(r.startswith("mimic:") for r in meta["row_names"])
-    assert meta["soil"]["name"] == "dry_sand"
+    assert meta["soil"]["name"] == "mars_regolith"
     assert meta["scenario"]["sim"]["duration"] == 0.3  # the override is what is recorded
     assert list(tr["wheel_names"]) == meta["wheel_names"]
 

@@ -38,7 +38,7 @@ for _law in ("bekker", "elastoplastic", "coulomb"):
     for _tag, _s in (("skid30", -0.3), ("slip20", 0.2), ("slip60", 0.6)):
         CASES[f"testbed_{_law}_{_tag}"] = (TESTBED, _law, ["sim.duration=1.0", f"testbed.slip={_s}"],
                                            "azimi_2013")
-CASES["rocker_bogie_flat_sand_bekker"] = (FLAT, None, ["sim.duration=3.0"], "dry_sand")
+CASES["rocker_bogie_flat_sand_bekker"] = (FLAT, None, ["sim.duration=3.0"], "mars_regolith")
 CASES["rocker_bogie_slope_20deg_bekker"] = (SLOPE, None, ["sim.duration=3.0"], "dry_sand")
 
 _RUNS: dict[str, dict] = {}

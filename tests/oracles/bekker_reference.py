@@ -27,10 +27,19 @@ RATIO_MIN, RATIO_MAX = 0.01, 0.99
 SKID_MIN = 1e-6
 
 
-def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity):
+def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity, skid_reversal=False,
+                combined_slip=False, grouser_height=0.0, grouser_count=0):
     """Pointwise integrands written directly from the equations (plain math, rear formula as
-    published, no node mirroring), for scipy.integrate.quad."""
-    n = soil.n + soil.n1 * s
+    published, no node mirroring), for scipy.integrate.quad.
+
+    Issue-15 features, from the module docstring of ``contact_laws.bekker`` ("Features"):
+    n = n0 + n1 s (s ≥ 0) or n0 + n2 |s| (s < 0), plus n_β |sin β|; grousers shear at
+    r_s = r + h_g and add (N_g/2π) P(θ)/(r_s b) to the longitudinal strength, P the Rankine passive
+    thrust b[K_p γ h_g (h + h_g/2) + 2c √K_p h_g] of one grouser whose top is at depth h(θ); skid
+    reversal restarts j at ±θ_t, cos θ_t = r_s/(r ν); combined slip mobilises one
+    1 − exp(−sqrt((j/K)² + (j_y/K_y)²)) along (j, j_y)/|(j, j_y)|."""
+    n2 = -soil.n1 if soil.n2 is None else soil.n2
+    n = soil.n + (soil.n1 * s if s >= 0 else n2 * -s) + soil.n_beta * abs(math.sin(beta))
     kk = r ** n * (soil.k_c / b + soil.k_phi)
     th_f = math.acos(min(max(1.0 - z / r, 0.0), 1.0))
     th_r = -rear_ratio * th_f
@@ -53,12 +62,53 @@ def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity):
     def shear(tmax, jj, KK):
         return math.copysign(tmax * -math.expm1(-abs(jj) / KK), jj)
 
+    grousers = grouser_height > 0 and grouser_count > 0
+    r_s = r + grouser_height if grousers else r
+    K_p = math.tan(math.pi / 4 + phi / 2) ** 2
+    th_t = None
+    if skid_reversal and s < 0 and r * nu > r_s:
+        th_t = math.acos(r_s / (r * nu))
+        if th_t >= th_f:
+            th_t = None
+
+    def j_x(t):
+        start = th_f
+        if th_t is not None and t < th_t:
+            start = th_t if t >= -th_t else -th_t
+        # ∫ (r_s ω − v cos θ) dt from the start angle, dt = −dθ/ω, v/ω = r ν
+        return r_s * (start - t) - r * nu * (math.sin(start) - math.sin(t))
+
+    def j_y(t):
+        return r * nu * (th_f - t) * tb
+
+    def tau_x_max(t):
+        tm = c + sigma(t) * tphi
+        if grousers:
+            hh = r * max(math.cos(t) - math.cos(th_f), 0.0)
+            P = b * (K_p * soil.density * gravity * grouser_height * (hh + grouser_height / 2)
+                     + 2 * c * math.sqrt(K_p) * grouser_height)
+            tm += grouser_count / (2 * math.pi) * P / (r_s * b)
+        return tm
+
     def tau(t):
-        jj = r * ((th_f - t) - nu * (math.sin(th_f) - math.sin(t)))
-        return shear(c + sigma(t) * tphi, jj, soil.K)
+        jj = j_x(t)
+        if combined_slip and tb != 0:
+            jy = j_y(t)
+            J = math.hypot(jj, jy)
+            if J == 0:
+                return 0.0
+            return tau_x_max(t) * -math.expm1(-math.hypot(jj / soil.K, jy / soil.K_y)) * jj / J
+        return shear(tau_x_max(t), jj, soil.K)
 
     def tau_y(t):
-        jy = r * nu * (th_f - t) * tb
+        jy = j_y(t)
+        if combined_slip and tb != 0:
+            jj = j_x(t)
+            J = math.hypot(jj, jy)
+            if J == 0:
+                return 0.0
+            return ((c + sigma(t) * tphi) * -math.expm1(-math.hypot(jj / soil.K, jy / soil.K_y))
+                    * jy / J)
         return shear(c + sigma(t) * tphi, jy, soil.K_y)
 
     def bull(t):
@@ -67,10 +117,13 @@ def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity):
         jy = r * nu * (th_f - t) * tb
         return R_b * (r - hh * math.cos(t)) * -math.expm1(-abs(jy) / soil.K_y)
 
-    f = {"F_n": lambda t: r * b * (sigma(t) * math.cos(t) + tau(t) * math.sin(t)),
-         "F_tau": lambda t: r * b * tau(t) * math.cos(t),
+    f = {"F_n": lambda t: r * b * sigma(t) * math.cos(t) + r_s * b * tau(t) * math.sin(t),
+         "F_tau": lambda t: r_s * b * tau(t) * math.cos(t),
          "F_c": lambda t: r * b * sigma(t) * math.sin(t),
-         "T": lambda t: r * r * b * tau(t),
+         "T": lambda t: r_s * r_s * b * tau(t),
+         "H_x": lambda t: r_s * b * tau_x_max(t) * math.cos(t),
+         "H_y": lambda t: r * b * (c + sigma(t) * tphi),
+         "H_T": lambda t: r_s * r_s * b * tau_x_max(t),
          "F_l": lambda t: -r * b * tau_y(t),
          "F_b": lambda t: -math.copysign(1.0, tb) * bull(t) if tb != 0 else 0.0,
          # gross magnitudes: the scale against which the error of a cancelling sum is judged
@@ -79,12 +132,21 @@ def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity):
          "abs_T": lambda t: r * r * b * abs(tau(t)),
          "abs_F_l": lambda t: r * b * abs(tau_y(t)),
          "abs_F_b": lambda t: bull(t) if tb != 0 else 0.0}
-    return f, (th_r, th_m, th_f)
+    f["abs_F_tau"] = lambda t: r_s * b * abs(tau(t) * math.cos(t))
+    f["abs_F_n"] = lambda t: r * b * abs(sigma(t) * math.cos(t)) + r_s * b * abs(tau(t) * math.sin(t))
+    f["abs_T"] = lambda t: r_s * r_s * b * abs(tau(t))
+    # front bulldozing (a resultant, no integral): b D1 (c z + D2 γ z²/2)
+    f["front"] = b * D1 * (c * z + D2 * soil.density * gravity * z * z / 2)
+    breaks = sorted({x for x in (th_t, -th_t if th_t is not None else None)
+                     if x is not None and th_r < x < th_f and x != th_m})
+    return f, (th_r, th_m, th_f, breaks)
 
 
 def wong_reece_reference(z: float, s: float, r: float, b: float, soil: Soil, beta: float = 0.0,
                          rear_ratio: float = 0.0, lateral: bool = False, bulldozing: bool = False,
-                         gravity: float = 9.81, epsrel: float = 1e-10) -> dict[str, float]:
+                         gravity: float = 9.81, epsrel: float = 1e-10, *, skid_reversal=False,
+                         combined_slip=False, front_bulldozing=False, grouser_height=0.0,
+                         grouser_count=0) -> dict[str, float]:
     """The resultants of ``contact_laws.bekker.wong_reece`` for one wheel by adaptive ``quad`` on
     each branch: ``F_t = F_tau − F_c, F_tau, F_c, F_n, T, F_l`` and the angles.
 
@@ -93,8 +155,11 @@ def wong_reece_reference(z: float, s: float, r: float, b: float, soil: Soil, bet
     F_t near zero drawbar pull) an error is judged against them, not against the small net.
     """
     z = max(float(z), 0.0)
-    f, (th_r, th_m, th_f) = _integrands(z, float(np.clip(s, -1, 1)), float(r), float(b), soil,
-                                        float(beta), rear_ratio, gravity)
+    f, (th_r, th_m, th_f, breaks) = _integrands(
+        z, float(np.clip(s, -1, 1)), float(r), float(b), soil, float(beta), rear_ratio, gravity,
+        skid_reversal, combined_slip and lateral, grouser_height, grouser_count)
+    # the branches, split again where skid reversal restarts the displacement (τ jumps there)
+    edges = sorted({th_r, th_m, th_f, *breaks})
 
     def q(g, epsabs=0.0, epsrel=epsrel):
         if th_f <= 0.0:
@@ -104,7 +169,7 @@ def wong_reece_reference(z: float, s: float, r: float, b: float, soil: Soil, bet
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", integrate.IntegrationWarning)
             return sum(integrate.quad(g, lo, hi, epsabs=epsabs, epsrel=epsrel, limit=400)[0]
-                       for lo, hi in ((th_r, th_m), (th_m, th_f)))
+                       for lo, hi in zip(edges[:-1], edges[1:]))
 
     # gross magnitudes first (no cancellation, pure relative tolerance); they set the absolute
     # tolerance of the signed integrals, whose net can be ≈ 0 (T in skid, F_t at zero pull).  Being
@@ -118,7 +183,13 @@ def wong_reece_reference(z: float, s: float, r: float, b: float, soil: Soil, bet
     for k in ("F_tau", "F_n", "T"):
         out[k] = q(f[k], epsrel * out["abs_" + k])
     out["F_c"] = q(f["F_c"], epsrel * out["abs_F_c"])
+    if front_bulldozing:
+        out["F_c"] += f["front"]
+        out["abs_F_c"] += f["front"]
+        out["abs_F_t"] += f["front"]
     out["F_t"] = out["F_tau"] - out["F_c"]
+    for k in ("H_x", "H_y", "H_T"):
+        out[k] = q(f[k])
     tol_l = epsrel * out["abs_F_l"]
     out["F_l"] = (q(f["F_l"], tol_l) if lateral else 0.0) + (q(f["F_b"], tol_l) if bulldozing else 0.0)
     out.update(theta_f=th_f, theta_m=th_m, theta_r=th_r)
@@ -126,13 +197,17 @@ def wong_reece_reference(z: float, s: float, r: float, b: float, soil: Soil, bet
 
 
 def normal_load_reference(z: float, s: float, r: float, b: float, soil: Soil,
-                          rear_ratio: float = 0.0, epsrel: float = 1e-10) -> float:
-    """F_n of :func:`wong_reece_reference` alone (what the root finder needs)."""
-    f, (th_r, th_m, th_f) = _integrands(max(float(z), 0.0), float(np.clip(s, -1, 1)), float(r),
-                                        float(b), soil, 0.0, rear_ratio, 9.81)
+                          rear_ratio: float = 0.0, epsrel: float = 1e-10, beta: float = 0.0,
+                          gravity: float = 9.81, **features) -> float:
+    """F_n of :func:`wong_reece_reference` alone (what the root finder needs); ``features``:
+    skid_reversal, combined_slip, grouser_height, grouser_count."""
+    f, (th_r, th_m, th_f, breaks) = _integrands(max(float(z), 0.0), float(np.clip(s, -1, 1)),
+                                                float(r), float(b), soil, beta, rear_ratio,
+                                                gravity, **features)
     if th_f <= 0.0:
         return 0.0
-    branches = ((th_r, th_m), (th_m, th_f))
+    edges = sorted({th_r, th_m, th_f, *breaks})
+    branches = tuple(zip(edges[:-1], edges[1:]))
     gross = sum(integrate.quad(f["abs_F_n"], lo, hi, epsabs=0.0, epsrel=epsrel, limit=400)[0]
                 for lo, hi in branches)
     return sum(integrate.quad(f["F_n"], lo, hi, epsabs=epsrel * gross, epsrel=epsrel, limit=400)[0]
@@ -141,7 +216,8 @@ def normal_load_reference(z: float, s: float, r: float, b: float, soil: Soil,
 
 def steady_state_reference(soil: Soil, r: float, b: float, W: float, slips, rear_ratio: float = 0.0,
                            beta: float = 0.0, lateral: bool = True, bulldozing: bool = False,
-                           gravity: float = 9.81, epsrel: float = 1.49e-8) -> dict[str, np.ndarray]:
+                           gravity: float = 9.81, epsrel: float = 1.49e-8,
+                           **features) -> dict[str, np.ndarray]:
     """Plain reference for ``contact_laws.bekker.steady_state``: ``quad`` integrals and ``brentq``
     per slip (the sinkage at which the zero-slip-angle F_n equals W, then the forces there with β).
 
@@ -153,8 +229,14 @@ def steady_state_reference(soil: Soil, r: float, b: float, W: float, slips, rear
     for s in np.atleast_1d(np.asarray(slips, dtype=float)):
         s = float(np.clip(s, -1.0, 1.0))
 
+        nf = {k: v for k, v in features.items() if k != "front_bulldozing"}
+        if not lateral:
+            nf.pop("combined_slip", None)
+        beta_n = beta if (lateral or bulldozing or soil.n_beta != 0) else 0.0
+
         def resid(z):
-            return normal_load_reference(z, s, r, b, soil, rear_ratio, epsrel) - W
+            return normal_load_reference(z, s, r, b, soil, rear_ratio, epsrel, beta_n, gravity,
+                                         **nf) - W
 
         z_lo, z_hi = 1e-9 * r, float(r)
         if resid(z_hi) < 0.0:
@@ -162,7 +244,7 @@ def steady_state_reference(soil: Soil, r: float, b: float, W: float, slips, rear
             continue
         z = optimize.brentq(resid, z_lo, z_hi)
         o = wong_reece_reference(z, s, r, b, soil, beta, rear_ratio, lateral, bulldozing, gravity,
-                                 epsrel)
+                                 epsrel, **features)
         rows.append((s, z, o["F_t"], o["T"], o["F_n"], o["F_l"]))
     a = np.array(rows, dtype=float).reshape(-1, 6)
     return {"slip": a[:, 0], "sinkage_m": a[:, 1], "drawbar_pull_N": a[:, 2], "torque_Nm": a[:, 3],
