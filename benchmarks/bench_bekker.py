@@ -37,7 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from contact_laws import _jit, make_law  # noqa: E402
 from contact_laws.base import ContactProblem  # noqa: E402
-from contact_laws.bekker import steady_state, wong_reece  # noqa: E402
+from contact_laws.base import scalars  # noqa: E402
+from contact_laws.bekker import bekker_evaluate, steady_state, wong_reece  # noqa: E402
 from contact_laws.kinematics import slip_angle, slip_ratio  # noqa: E402
 from contact_laws.soil import get_soil  # noqa: E402
 
@@ -111,6 +112,19 @@ def rocker_bogie_wheels(seed: int = 0, rest: bool = False) -> ContactProblem:
                           depth=z.copy())
 
 
+def _kernel_args(law, p: ContactProblem):
+    """The arguments of ``bekker_evaluate`` (LawKernel.evaluate) for the problem ``p``."""
+    k = law.kernel()
+    nw = p.nw
+    st = law.pack_state(law.initial_state(nw), nw)
+    sc = scalars(p)
+    return (p.h, p.gravity, k.prm, k.tab, np.ascontiguousarray(p.r, dtype=float),
+            np.ascontiguousarray(p.b, dtype=float), sc, np.ascontiguousarray(p.in_contact),
+            np.ascontiguousarray(p.u_c), np.zeros((1, 1)), np.zeros((nw, 6)), st,
+            np.empty_like(st), np.empty((nw, 6)), np.empty((nw, 6, 6)), np.zeros((nw, 6), bool),
+            np.zeros((nw, 6)), np.zeros((nw, 6), bool))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3000, help="evaluations timed per variant")
@@ -153,6 +167,15 @@ def main(argv=None) -> int:
             "rocker-bogie,") else ""
         print(f"   {label + f' (n_quad {law.n_quad})':56s} {cm * 1e6:8.1f} {cl * 1e6:8.1f}{ratio}")
     print(f"   first call in this process (compile, or load from Numba's cache): {first * 1e3:.0f} ms")
+    # the kernel alone, as the fused step calls it (no ContactProblem → array conversion)
+    print("   the law kernel alone (bekker_evaluate, what the fused step calls), rocker-bogie wheels:")
+    base_k = None
+    for label, params, prob, *sl in variants[4:]:
+        law = make_law("bekker", params, sl[0] if sl else soil)
+        args = _kernel_args(law, prob)
+        km, kl, _ = timed(lambda: bekker_evaluate(*args), repeats)
+        base_k = km if base_k is None else base_k
+        print(f"   {'  ' + label:56s} {km * 1e6:8.2f} {kl * 1e6:8.2f}  {km / base_k:4.2f}×")
     law = make_law("bekker", {}, soil)
     med, lo, p90 = timed(lambda: wong_reece(p.z, p.slip, p.r, p.b, soil, beta=p.slip_angle,
                                             n_quad=law.n_quad, lateral=True), repeats)

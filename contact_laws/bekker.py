@@ -406,6 +406,7 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
     inv_K2, inv_Ky2 = prm[_INVK] * prm[_INVK], prm[_INVKY] * prm[_INVKY]
     sc = ss = tc = ts = t1 = me = md = be = bd = 0.0
     hx = hy = ht = 0.0
+    dtc = dts = dt1 = 0.0                                # combined slip: ∂(τ cos, τ sin, τ)/∂tan β
     for i in range(2 * nq):
         k = nq + i if i < nq else 2 * nq - 1 - i
         th = theta_f * (tab[0, k] + a * tab[1, k])
@@ -448,15 +449,26 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
             jx_k, jy_k = j * prm[_INVK], jy * prm[_INVKY]
             rho_j = math.sqrt(jx_k * jx_k + jy_k * jy_k)
             J = math.sqrt(j * j + jy * jy)
-            ej = math.expm1(-rho_j)                      # −(mobilisation)
-            tau = tau_y = dty = 0.0
+            if near:                                     # the cache slots of the planar law
+                ej = _expm1_near(-rho_j, C[_XJ, k], C[_EJ, k])
+            else:
+                ej = math.expm1(-rho_j)                  # −(mobilisation)
+                C[_XJ, k], C[_EJ, k] = -rho_j, ej
+            tau = tau_y = dty = dtx = 0.0
             if J > 0.0:
                 tau = -ej * tau_xm * j / J
                 tau_y = -ej * tau_max * jy / J
-                dty = tau_max * ((ej + 1.0) * (jy * inv_Ky2 / rho_j) * (jy / J)
-                                 - ej * (j * j) / (J * J * J)) * dth * rnu
+                ep_r = (ej + 1.0) * (jy * inv_Ky2 / rho_j) / J      # e^{−ρ} ∂ρ/∂j_y / |j|
+                J3 = J * J * J
+                dj = dth * rnu                                      # ∂j_y/∂tan β
+                dty = tau_max * (ep_r * jy - ej * (j * j) / J3) * dj
+                dtx = tau_xm * (ep_r * j + ej * (j * jy) / J3) * dj
             me += tau_y * w
             md += dty * w
+            dtx *= w
+            dtc += dtx * ct
+            dts += dtx * st
+            dt1 += dtx
         else:
             xj = abs(j) * m_inv_K
             if near:
@@ -526,6 +538,9 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
     K[6] = hx * rsb                                      # hold: r_s b ∫τ_max,x cos θ dθ
     K[7] = hy * rb                                       #       r b ∫τ_max dθ (lateral)
     K[8] = ht * rsb * r_s                                #       r_s² b ∫τ_max,x dθ
+    K[9] = dtc * rsb                                     # combined slip: ∂F_tau/∂tan β,
+    K[10] = dts * rsb                                    #   ∂F_n/∂tan β,
+    K[11] = dt1 * rsb * r_s                              #   ∂T/∂tan β
     return theta_f, a, n
 
 
@@ -538,7 +553,7 @@ def _wong_reece_rows(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_r
     if s.shape[0] != m or r.shape[0] != m or b.shape[0] != m or tan_beta.shape[0] != m or \
             out.shape[0] != 11 or out.shape[1] != m:
         raise ValueError("row arrays differ in length")
-    K = np.empty(9)
+    K = np.empty(12)
     sig_f = np.empty(tab.shape[1] // 2)
     C = np.empty((9, tab.shape[1]))
     for i in range(m):
@@ -827,10 +842,11 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
     if hold and st.shape[0] != 2 * nw:
         raise ValueError("bekker shear_state: the state must hold 2 entries per wheel")
     # F_t, F_n, T depend on tan β too with combined slip or n_β: a fourth row (z⁺, s, tb + dtb)
-    tb_dep = (prm[_COMB] != 0.0 and lateral) or prm[_NB] != 0.0
+    comb = prm[_COMB] != 0.0 and lateral
+    tb_dep = comb or prm[_NB] != 0.0
     # rows (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds), (z⁺, s, tb + dtb); with shear_state and f < 1 the
     # hold strength at (z⁺, 0) and (z⁺ + dz, 0)
-    K = np.empty((6, 9))
+    K = np.empty((6, 12))
     Kd = np.empty((3, 5))           # F_tau, F_c, F_l, F_n, T and their ∂/∂z, ∂/∂s
     O = np.empty((3, 4))            # F_t, F_l, F_n, M_l and their ∂/∂z, ∂/∂s
     sig_f = np.empty(tab.shape[1] // 2)
@@ -904,13 +920,17 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
             G[i, 1, 0] += b_vx
             G[i, 1, 4] += b_vx * ri
         if tb_dep:
-            dtb = 1e-6 * (1.0 + abs(tb))
-            _wong_reece_row(z_p, s, ri, bi, tb + dtb, tab, prm, lateral, bulldozing, clip_ratio,
-                            gravity, K[3], sig_f, C, True, n)
-            d_tau, d_c = (K[3, 0] - K[0, 0]) / dtb, (K[3, 1] - K[0, 1]) / dtb
+            if prm[_NB] != 0.0:      # n depends on β: a difference row
+                dtb = 1e-6 * (1.0 + abs(tb))
+                _wong_reece_row(z_p, s, ri, bi, tb + dtb, tab, prm, lateral, bulldozing,
+                                clip_ratio, gravity, K[3], sig_f, C, True, n)
+                d_tau, d_c = (K[3, 0] - K[0, 0]) / dtb, (K[3, 1] - K[0, 1]) / dtb
+                d_Fn = (K[3, 3] - K[0, 3]) / dtb
+                d_T = (K[3, 4] - K[0, 4]) / dtb
+            else:                    # combined slip alone: analytic in the base row
+                d_tau, d_c, d_Fn, d_T = K[0, 9], 0.0, K[0, 10], K[0, 11]
             d_Ft = d_tau * a_tau + d_c * a_c
-            d_Fn = (K[3, 3] - K[0, 3]) / dtb
-            d_Ml = d_Ft * ri - (K[3, 4] - K[0, 4]) / dtb * a_tau
+            d_Ml = d_Ft * ri - d_T * a_tau
             for row in (0, 2, 4):
                 dv = (d_Ft if row == 0 else (d_Fn if row == 2 else d_Ml)) / Dl
                 G[i, row, 1] += dv
