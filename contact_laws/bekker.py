@@ -87,14 +87,18 @@ integrand written out from the equations below.
   in skid (ν = v/(rω) > 1) the slip velocity r_s ω − v cos θ of the rim is positive in front of
   the transition angle θ_t, cos θ_t = r_s/(r ν), and negative behind it; the soil is sheared
   forwards, then unloaded and sheared backwards.  With ``skid_reversal`` the displacement
-  restarts where the slip velocity changes sign:
+  restarts where the slip velocity changes sign, and the soil unloads from the stress it had
+  reached towards the opposite strength (Masing's rule on Janosi–Hanamoto; our choice: counting
+  j from zero at θ_t as Wong & Reece do makes τ jump there, which a fixed rule integrates at
+  O(1/n_quad): 11 % at 8 points, measured):
 
-      j(θ) = r_s (θ_s − θ) − r ν (sin θ_s − sin θ),   θ_s = θ_f (θ ≥ θ_t), θ_t (|θ| < θ_t), −θ_t
+      j_r(θ) = r_s (θ_s − θ) − r ν (sin θ_s − sin θ),   θ_s = θ_t for |θ| < θ_t, −θ_t below
+      τ = τ_max,x [m_t + (∓1 − m_t)(1 − exp(−|j_r|/K))],   m_t the mobilisation reached at θ_s
 
-  (it is the textbook j for a driven wheel, where the slip velocity never changes sign, and for
-  a locked one, θ_t = π/2 ≥ θ_f).  τ jumps at θ_t, inside a branch of the fixed rule: with 8
-  points the error against quad is up to 2.6 % of ∫|τ| (measured), against 4e-4 elsewhere.  The
-  peak-stress angle stays at (c1 + c2 s) θ_f (Wong & Reece II put it at θ_t; not done).
+  (in front of θ_t it is the textbook j; a driven wheel never reverses, nor does a locked one,
+  θ_t = π/2 ≥ θ_f).  τ is continuous with a kink at θ_t inside a branch of the fixed rule.  The
+  lateral shear behind θ_t is the planar one also with ``combined_slip``.  The peak-stress angle
+  stays at (c1 + c2 s) θ_f (Wong & Reece II put it at θ_t; not done).
 * Front bulldozing (``front_bulldozing``): the soil pushed ahead of a sinking or locked wheel
   resists with the passive earth pressure of the side-wall term over the wheel width at the
   sinkage z, R_f = b D1 (c z + D2 γ z²/2) (Bekker 1960 / Hegedus, in Ishigami 2007's notation),
@@ -402,6 +406,17 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
         rev = False
     sin_t = math.sin(theta_t)
     comb = prm[_COMB] != 0.0 and lateral and tan_beta != 0.0
+    m_t = m_t2 = 0.0
+    if rev:   # the mobilisation where the slip velocity reverses, at θ_t and at −θ_t
+        j_t = (theta_f - theta_t) * r_s - rnu * (sin_f - sin_t)
+        m_t = math.copysign(-math.expm1(-abs(j_t) * prm[_INVK]), j_t)
+        if comb:              # the combined law's longitudinal mobilisation at θ_t
+            jy_t = (theta_f - theta_t) * rnu * tan_beta
+            m_t = -math.expm1(-math.sqrt((j_t * prm[_INVK]) ** 2 + (jy_t * prm[_INVKY]) ** 2)) * \
+                j_t / math.sqrt(j_t * j_t + jy_t * jy_t)
+        j_t2 = 2.0 * (theta_t * r_s - rnu * sin_t)
+        m_t2 = m_t + (-1.0 - m_t) * -math.expm1(-abs(j_t2) * prm[_INVK])
+    sgn_b = 1.0 if tan_beta > 0.0 else -1.0
     hold = prm[_HOLD] != 0.0
     inv_K2, inv_Ky2 = prm[_INVK] * prm[_INVK], prm[_INVKY] * prm[_INVKY]
     sc = ss = tc = ts = t1 = me = md = be = bd = 0.0
@@ -439,12 +454,20 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
             tau_xm = tau_max + g_c + g_g * (r * hh + 0.5 * h_g)
         dth = theta_f - th                               # θ_f − θ ≥ 0
         j = dth * r_s - rnu * (sin_f - st)               # shear displacement, m
-        if rev and th < theta_t:
+        revnode = rev and th < theta_t
+        if revnode:
+            # behind θ_t: unloading from the mobilisation reached, towards the opposite strength
+            # (Masing), with the displacement counted from where the slip velocity reversed
             if th >= -theta_t:
-                j = (theta_t - th) * r_s - rnu * (sin_t - st)
+                jr = (theta_t - th) * r_s - rnu * (sin_t - st)          # ≤ 0
+                mob = m_t + (-1.0 - m_t) * -math.expm1(-abs(jr) * prm[_INVK])
             else:
-                j = (-theta_t - th) * r_s - rnu * (-sin_t - st)
-        if comb:
+                jr = (-theta_t - th) * r_s - rnu * (-sin_t - st)        # ≥ 0
+                mob = m_t2 + (1.0 - m_t2) * -math.expm1(-abs(jr) * prm[_INVK])
+            tau = mob * tau_xm
+            if not near:      # a consistent pair for a difference row whose node is not behind θ_t
+                C[_XJ, k], C[_EJ, k] = 0.0, 0.0
+        elif comb:
             jy = dth * rnu * tan_beta                    # Ishigami's j_y, signed
             jx_k, jy_k = j * prm[_INVK], jy * prm[_INVKY]
             rho_j = math.sqrt(jx_k * jx_k + jy_k * jy_k)
@@ -487,7 +510,7 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
             hx += tau_xm * w * ct
             hy += tau_max * w
             ht += tau_xm * w
-        if lat and not (comb and not bulldozing):
+        if lat and (not comb or bulldozing or revnode):
             xy = dth * a_y
             if near:
                 ey = _expm1_near(xy, C[_XY, k], C[_EY, k])
@@ -499,6 +522,10 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 mw = tau_max * w
                 me += mw * ey
                 md += mw * e4
+            elif revnode:                                # planar τ_y there, in combined's sums
+                mw = tau_max * w
+                me += -sgn_b * mw * ey
+                md += mw * e4 * rnu * prm[_INVKY]
             if bulldozing:
                 hh = ct - cos_f
                 if hh < 0.0:

@@ -27,9 +27,10 @@ from .test_bekker import problem_from_u, rolling_u
 TOL = {
     # kernel (8 GL points per branch) vs adaptive quad, relative to the gross magnitude ∫|terms|
     "quad_rel": 1e-3,
-    # skid reversal: τ jumps at ±θ_t inside a branch, which the fixed rule does not split; what
-    # was measured on the grid below at 8 points is ≤ 2.6e-2 (16 points: ≤ 1.2e-2)
-    "quad_rev_rel": 4e-2,
+    # skid reversal: τ has a kink at θ_t inside a branch (continuous: Masing unloading); measured
+    # on test_skid_reversal_grid's 99 cases ≤ 8.1e-4 at 8 points, ≤ 3.8e-5 at 16
+    "quad_rev_rel": 1e-3,
+    "quad_rev16_rel": 1e-4,
     "steady_rel": 2e-3,        # steady_state (16 points, Newton) vs quad + brentq
     "fd_rel": 1e-5,            # ∂F_l/∂tan β (analytic) vs central differences
     "G_rel": 1e-4,             # law G vs central differences of lam_w
@@ -75,6 +76,28 @@ def test_kernel_matches_quad_oracle(feat, soil):
             scale = ref["abs_" + key] + 1e-9
             e = abs(fast[key] - ref[key]) / scale
             assert e <= tol, (feat, soil.name, z, s, beta, key, fast[key], ref[key], e)
+
+
+def test_skid_reversal_grid():
+    """Skid reversal over soils, wheels, sinkages and mild skids where θ_t < θ_f (it acts)."""
+    worst = {8: 0.0, 16: 0.0}
+    n = 0
+    for soil in (DRY, DING, get_soil("lete_sand")):
+        for r, b in ((0.058, 0.05), (0.125, 0.16), (0.25, 0.15)):
+            for zr in (0.05, 0.1, 0.2, 0.3, 0.45):
+                for s in (-0.05, -0.1, -0.2, -0.3, -0.5):
+                    z = zr * r
+                    if math.acos(1 + s) >= math.acos(1 - z / r):   # cos θ_t = 1/ν = 1 + s
+                        continue
+                    n += 1
+                    ref = wong_reece_reference(z, s, r, b, soil, 0.0, 0.0, False, False, 9.81,
+                                               skid_reversal=True)
+                    for nq in worst:
+                        o = wong_reece(z, s, r, b, soil, n_quad=nq, skid_reversal=True)
+                        worst[nq] = max(worst[nq], *(abs(float(o[k][0]) - ref[k]) / ref["abs_" + k]
+                                                     for k in ("F_tau", "F_n", "T")))
+    assert n >= 90
+    assert worst[8] <= TOL["quad_rev_rel"] and worst[16] <= TOL["quad_rev16_rel"], worst
 
 
 def test_exponents_match_oracle_without_features():
@@ -201,12 +224,12 @@ def test_steady_state_with_features_matches_quad_and_brentq(feat):
         fast = steady_state(soil, 0.125, 0.16, 110.0, slips, beta=beta, gravity=3.711, **feat)
         ref = steady_state_reference(soil, 0.125, 0.16, 110.0, slips, beta=beta, gravity=3.711,
                                      **feat)
-        tol = TOL["quad_rev_rel"] if feat.get("skid_reversal") else TOL["steady_rel"]
+        tol = TOL["steady_rel"]
         e = np.abs(fast["sinkage_m"] - ref["sinkage_m"]) / ref["sinkage_m"]
         assert np.all(e <= tol), (beta, e)
         for key in ("drawbar_pull_N", "torque_Nm", "lateral_force_N"):
-            scale = np.maximum(np.abs(ref[key]), 0.05 * 110.0)
-            assert np.all(np.abs(fast[key] - ref[key]) <= tol * scale * 5), (key, beta)
+            scale = np.maximum(np.abs(ref[key]), 0.01 * 110.0)
+            assert np.all(np.abs(fast[key] - ref[key]) <= tol * scale), (key, beta)
 
 
 # ------------------------------------------------------------------------------ the law

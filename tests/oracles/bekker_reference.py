@@ -36,7 +36,9 @@ def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity, skid_reversal
     n = n0 + n1 s (s ≥ 0) or n0 + n2 |s| (s < 0), plus n_β |sin β|; grousers shear at
     r_s = r + h_g and add (N_g/2π) P(θ)/(r_s b) to the longitudinal strength, P the Rankine passive
     thrust b[K_p γ h_g (h + h_g/2) + 2c √K_p h_g] of one grouser whose top is at depth h(θ); skid
-    reversal restarts j at ±θ_t, cos θ_t = r_s/(r ν); combined slip mobilises one
+    reversal: behind θ_t, cos θ_t = r_s/(r ν), the mobilisation unloads from the value reached
+    towards −1 (below −θ_t back towards +1) with j counted from the reversal (Masing), the lateral
+    shear planar there; combined slip mobilises one
     1 − exp(−sqrt((j/K)² + (j_y/K_y)²)) along (j, j_y)/|(j, j_y)|."""
     n2 = -soil.n1 if soil.n2 is None else soil.n2
     n = soil.n + (soil.n1 * s if s >= 0 else n2 * -s) + soil.n_beta * abs(math.sin(beta))
@@ -71,12 +73,33 @@ def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity, skid_reversal
         if th_t >= th_f:
             th_t = None
 
-    def j_x(t):
-        start = th_f
-        if th_t is not None and t < th_t:
-            start = th_t if t >= -th_t else -th_t
+    def j_from(start, t):
         # ∫ (r_s ω − v cos θ) dt from the start angle, dt = −dθ/ω, v/ω = r ν
         return r_s * (start - t) - r * nu * (math.sin(start) - math.sin(t))
+
+    def j_x(t):
+        return j_from(th_f, t)
+
+    def mob(jj):
+        return math.copysign(-math.expm1(-abs(jj) / soil.K), jj)
+
+    def mob_x(t):
+        """Longitudinal mobilisation: Janosi–Hanamoto on j from θ_f; with skid reversal, behind
+        θ_t unloading from the value reached towards −1 (then, below −θ_t, towards +1), with the
+        displacement counted from the reversal (Masing's rule)."""
+        if th_t is None or t >= th_t:
+            return mob(j_x(t))
+        m_t = mob(j_x(th_t))
+        if combined_slip and tb != 0:     # the combined law's longitudinal value at θ_t
+            jj, jy = j_x(th_t), j_y(th_t)
+            m_t = -math.expm1(-math.hypot(jj / soil.K, jy / soil.K_y)) * jj / math.hypot(jj, jy)
+        if t >= -th_t:
+            return m_t + (-1 - m_t) * abs(mob(j_from(th_t, t)))
+        m_t2 = m_t + (-1 - m_t) * abs(mob(j_from(th_t, -th_t)))
+        return m_t2 + (1 - m_t2) * abs(mob(j_from(-th_t, t)))
+
+    def behind(t):
+        return th_t is not None and t < th_t
 
     def j_y(t):
         return r * nu * (th_f - t) * tb
@@ -92,6 +115,8 @@ def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity, skid_reversal
 
     def tau(t):
         jj = j_x(t)
+        if behind(t):
+            return tau_x_max(t) * mob_x(t)
         if combined_slip and tb != 0:
             jy = j_y(t)
             J = math.hypot(jj, jy)
@@ -102,7 +127,7 @@ def _integrands(z, s, r, b, soil: Soil, beta, rear_ratio, gravity, skid_reversal
 
     def tau_y(t):
         jy = j_y(t)
-        if combined_slip and tb != 0:
+        if combined_slip and tb != 0 and not behind(t):
             jj = j_x(t)
             J = math.hypot(jj, jy)
             if J == 0:
