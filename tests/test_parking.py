@@ -34,13 +34,15 @@ TOL = {
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "rocker_bogie_slope_20deg.toml"
 
 
-def _parked(angle_deg: float, duration: float, shear_state: bool):
+def _parked(angle_deg: float, duration: float, shear_state: bool, law: str = "bekker"):
     raw = tomllib.loads(SCENARIO.read_text())
     raw["terrain"]["angle_deg"] = angle_deg
     raw["commands"] = [{"kind": "hold", "joints": "wheels", "value": 0.0}]
     raw["sim"]["duration"] = duration
     raw["record"] = {"dt": 0.5}
-    if shear_state:
+    if law != "bekker":
+        raw["contact"] = {"law": law}
+    elif shear_state:
         # a 5 cm/s blend: the wheels hand over from the rolling law to the patch spring above
         # creep speeds, so the hold builds within a few seconds; vertical damping ratio 4: with
         # 1–3 the held rover's heave/pitch mode, excited where the wheels hand over, rocks it
@@ -79,3 +81,11 @@ def test_held_rover_slides_where_the_soil_cannot_hold():
 def test_without_shear_state_the_held_rover_creeps():
     t, p = _parked(20.0, 8.0, False)
     assert _rate_mm_per_min(t, p, 4.0) > TOL["slide_mm_per_min"]
+
+
+@pytest.mark.slow
+def test_elastoplastic_holds_by_construction():
+    """elastoplastic keeps its rim shear band as state (its docstring): the same held rover on
+    20° comes to rest without any switch (measured: 26 mm, then no motion)."""
+    t, p = _parked(20.0, 10.0, False, law="elastoplastic")
+    assert _rate_mm_per_min(t, p, 5.0) < TOL["creep_mm_per_min"]

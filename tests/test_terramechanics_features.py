@@ -309,3 +309,36 @@ def test_stopped_wheel_holds_below_strength_and_slides_beyond():
     assert abs(slide[-1] - slide[-501]) / (500 * 2e-3) > 5e-3     # > 5 mm/s: sliding
     old = _drag(BekkerLaw(soil=DRY), 0.6 * H_x, n_steps=2500)
     assert abs(old[-1] - old[-501]) / (500 * 2e-3) * 60.0 > 1e-2  # today's law creeps
+
+
+# ------------------------------------------------------------------------------ soils
+def test_soil_files_carry_the_new_exponents(tmp_path):
+    from contact_laws.soil import load_soil_file, resolve_soil, soil_to_toml
+    soil = _soil(DRY, n1=0.3, n2=0.6, n_beta=0.4)
+    f = tmp_path / "s.toml"
+    f.write_text(soil_to_toml(soil))
+    back = load_soil_file(f)
+    assert (back.n1, back.n2, back.n_beta) == (0.3, 0.6, 0.4)
+    # n2 unset follows n1 (one line) also when n1 is overridden inline
+    assert resolve_soil(preset="dry_sand", inline={"n1": 0.2}).n2 is None
+    with pytest.raises(Exception, match="n2"):
+        _soil(DRY, n2=-2.0)                      # n + n2 |s| must stay > 0
+
+
+def test_mars_preset_is_its_cited_values_and_the_main_job_uses_it():
+    """The values as the sources give them (Moore et al. 1987 crusty-to-cloddy; Ding et al. 2011
+    Table 2, also in shared/data/digitised/soil_simulants.csv), in the preset's SI units."""
+    from pathlib import Path
+    import tomllib
+    m = get_soil("mars_regolith")
+    assert (m.cohesion, round(math.degrees(m.friction_angle), 6), m.density) == (1100.0, 30.8, 1400.0)
+    assert (m.n, m.k_c, m.k_phi) == (1.1, 15.6e3, 2407.4e3) and 0.0097 <= m.K <= 0.0131
+    main = Path(__file__).resolve().parents[1] / "scenarios" / "rocker_bogie_flat_sand.toml"
+    assert tomllib.loads(main.read_text())["soil"]["preset"] == "mars_regolith"
+    # a MER-class wheel at Mars load: the free-driving slip (zero drawbar pull) is ~10 %, where
+    # Wong's dry sand needs ~50 % (the reason for the switch)
+    slips = np.linspace(0.0, 0.6, 61)
+    for soil, lo, hi in ((m, 0.05, 0.15), (DRY, 0.4, 0.6)):
+        dp = steady_state(soil, 0.125, 0.16, 110.0, slips, gravity=3.711)["drawbar_pull_N"]
+        s0 = slips[np.argmax(dp > 0)]
+        assert lo <= s0 <= hi, (soil.name, s0)
