@@ -172,8 +172,8 @@ def main(argv=None) -> int:
     base_k = None
     for label, params, prob, *sl in variants[4:]:
         law = make_law("bekker", params, sl[0] if sl else soil)
-        args = _kernel_args(law, prob)
-        km, kl, _ = timed(lambda: bekker_evaluate(*args), repeats)
+        kargs = _kernel_args(law, prob)
+        km, kl, _ = timed(lambda: bekker_evaluate(*kargs), repeats)
         base_k = km if base_k is None else base_k
         print(f"   {'  ' + label:56s} {km * 1e6:8.2f} {kl * 1e6:8.2f}  {km / base_k:4.2f}×")
     law = make_law("bekker", {}, soil)

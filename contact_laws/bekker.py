@@ -417,6 +417,13 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
         j_t2 = 2.0 * (theta_t * r_s - rnu * sin_t)
         m_t2 = m_t + (-1.0 - m_t) * -math.expm1(-abs(j_t2) * prm[_INVK])
     sgn_b = 1.0 if tan_beta > 0.0 else -1.0
+    # n_β: ∂n/∂tan β = n_β sign(β) (1 + tan²β)^(−3/2), and ∂σ/∂n = σ ln(r X) (σ ∝ (r X)^n)
+    dn = 0.0
+    if nb != 0.0 and tan_beta != 0.0 and not near:      # (difference rows need no ∂/∂tan β)
+        q_b = 1.0 + tan_beta * tan_beta
+        dn = nb * sgn_b / (q_b * math.sqrt(q_b))
+    log_r = math.log(r) if dn != 0.0 else 0.0
+    dsc = dss = dme = 0.0
     hold = prm[_HOLD] != 0.0
     inv_K2, inv_Ky2 = prm[_INVK] * prm[_INVK], prm[_INVKY] * prm[_INVKY]
     sc = ss = tc = ts = t1 = me = md = be = bd = 0.0
@@ -443,8 +450,12 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 C[_X, k], C[_XN, k] = X, Xn
             sig = Xn * kk
             sig_f[i] = sig
+            dsig = sig * (math.log(X) + log_r) * dn if (dn != 0.0 and X > 0.0) else 0.0
+            sig_f[nq + i] = dsig
         else:
             sig = sig_f[i - nq]                          # rear node k mirrors front node i − nq
+            dsig = sig_f[i]
+        dtm = dsig * tan_phi                             # ∂τ_max/∂tan β through n_β
         tau_max = sig * tan_phi + c
         tau_xm = tau_max
         if grouser:
@@ -465,6 +476,7 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 jr = (-theta_t - th) * r_s - rnu * (-sin_t - st)        # ≥ 0
                 mob = m_t2 + (1.0 - m_t2) * -math.expm1(-abs(jr) * prm[_INVK])
             tau = mob * tau_xm
+            dtau_n = mob * dtm
             if not near:      # a consistent pair for a difference row whose node is not behind θ_t
                 C[_XJ, k], C[_EJ, k] = 0.0, 0.0
         elif comb:
@@ -477,15 +489,18 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
             else:
                 ej = math.expm1(-rho_j)                  # −(mobilisation)
                 C[_XJ, k], C[_EJ, k] = -rho_j, ej
-            tau = tau_y = dty = dtx = 0.0
+            tau = tau_y = dty = dtx = dtau_n = 0.0
             if J > 0.0:
                 tau = -ej * tau_xm * j / J
                 tau_y = -ej * tau_max * jy / J
-                ep_r = (ej + 1.0) * (jy * inv_Ky2 / rho_j) / J      # e^{−ρ} ∂ρ/∂j_y / |j|
-                J3 = J * J * J
-                dj = dth * rnu                                      # ∂j_y/∂tan β
-                dty = tau_max * (ep_r * jy - ej * (j * j) / J3) * dj
-                dtx = tau_xm * (ep_r * j + ej * (j * jy) / J3) * dj
+                if not near:                             # ∂/∂tan β: the base row only
+                    dtau_n = -ej * (j / J) * dtm
+                    md += -ej * (jy / J) * dtm * w
+                    ep_r = (ej + 1.0) * (jy * inv_Ky2 / rho_j) / J  # e^{−ρ} ∂ρ/∂j_y / |j|
+                    J3 = J * J * J
+                    dj = dth * rnu                                  # ∂j_y/∂tan β
+                    dty = tau_max * (ep_r * jy - ej * (j * j) / J3) * dj
+                    dtx = tau_xm * (ep_r * j + ej * (j * jy) / J3) * dj
             me += tau_y * w
             md += dty * w
             dtx *= w
@@ -500,6 +515,14 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 ej = math.expm1(xj)
                 C[_XJ, k], C[_EJ, k] = xj, ej
             tau = math.copysign(ej, j) * tau_xm          # Janosi–Hanamoto, odd in j
+            dtau_n = math.copysign(ej, j) * dtm
+        if dn != 0.0:
+            dtw, dsw = dtau_n * w, dsig * w
+            dtc += dtw * ct
+            dts += dtw * st
+            dt1 += dtw
+            dsc += dsw * ct
+            dss += dsw * st
         sw, tw = sig * w, tau * w
         sc += sw * ct
         ss += sw * st
@@ -522,10 +545,11 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 mw = tau_max * w
                 me += mw * ey
                 md += mw * e4
+                dme += dtm * w * ey
             elif revnode:                                # planar τ_y there, in combined's sums
                 mw = tau_max * w
                 me += -sgn_b * mw * ey
-                md += mw * e4 * rnu * prm[_INVKY]
+                md += mw * e4 * rnu * prm[_INVKY] - sgn_b * dtm * w * ey
             if bulldozing:
                 hh = ct - cos_f
                 if hh < 0.0:
@@ -560,14 +584,17 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 Il, Id = be, bd
             Il = sgn * Il
             Id = abs(rnu) * -prm[_INVKY] * Id
+            if lateral and dn != 0.0:
+                Id += sgn * rb * dme
         K[2] = Il
         K[5] = Id
     K[6] = hx * rsb                                      # hold: r_s b ∫τ_max,x cos θ dθ
     K[7] = hy * rb                                       #       r b ∫τ_max dθ (lateral)
     K[8] = ht * rsb * r_s                                #       r_s² b ∫τ_max,x dθ
-    K[9] = dtc * rsb                                     # combined slip: ∂F_tau/∂tan β,
-    K[10] = dts * rsb                                    #   ∂F_n/∂tan β,
-    K[11] = dt1 * rsb * r_s                              #   ∂T/∂tan β
+    K[9] = dtc * rsb                                     # combined slip, n_β: ∂F_tau/∂tan β,
+    K[10] = dsc * rb + dts * rsb                         #   ∂F_n/∂tan β,
+    K[11] = dt1 * rsb * r_s                              #   ∂T/∂tan β,
+    K[12] = dss * rb                                     #   ∂F_c/∂tan β
     return theta_f, a, n
 
 
@@ -580,8 +607,8 @@ def _wong_reece_rows(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_r
     if s.shape[0] != m or r.shape[0] != m or b.shape[0] != m or tan_beta.shape[0] != m or \
             out.shape[0] != 11 or out.shape[1] != m:
         raise ValueError("row arrays differ in length")
-    K = np.empty(12)
-    sig_f = np.empty(tab.shape[1] // 2)
+    K = np.empty(13)
+    sig_f = np.empty(tab.shape[1])
     C = np.empty((9, tab.shape[1]))
     for i in range(m):
         theta_f, a, _ = _wong_reece_row(z[i], s[i], r[i], b[i], tan_beta[i], tab, prm, lateral,
@@ -873,10 +900,10 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
     tb_dep = comb or prm[_NB] != 0.0
     # rows (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds), (z⁺, s, tb + dtb); with shear_state and f < 1 the
     # hold strength at (z⁺, 0) and (z⁺ + dz, 0)
-    K = np.empty((6, 12))
+    K = np.empty((6, 13))
     Kd = np.empty((3, 5))           # F_tau, F_c, F_l, F_n, T and their ∂/∂z, ∂/∂s
     O = np.empty((3, 4))            # F_t, F_l, F_n, M_l and their ∂/∂z, ∂/∂s
-    sig_f = np.empty(tab.shape[1] // 2)
+    sig_f = np.empty(tab.shape[1])         # σ and ∂σ/∂tan β (n_β) of the front nodes
     C = np.empty((9, tab.shape[1]))
     for i in range(nw):
         lam[i, :] = 0.0
@@ -947,15 +974,8 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
             G[i, 1, 0] += b_vx
             G[i, 1, 4] += b_vx * ri
         if tb_dep:
-            if prm[_NB] != 0.0:      # n depends on β: a difference row
-                dtb = 1e-6 * (1.0 + abs(tb))
-                _wong_reece_row(z_p, s, ri, bi, tb + dtb, tab, prm, lateral, bulldozing,
-                                clip_ratio, gravity, K[3], sig_f, C, True, n)
-                d_tau, d_c = (K[3, 0] - K[0, 0]) / dtb, (K[3, 1] - K[0, 1]) / dtb
-                d_Fn = (K[3, 3] - K[0, 3]) / dtb
-                d_T = (K[3, 4] - K[0, 4]) / dtb
-            else:                    # combined slip alone: analytic in the base row
-                d_tau, d_c, d_Fn, d_T = K[0, 9], 0.0, K[0, 10], K[0, 11]
+            # analytic in the base row (combined slip, n_β)
+            d_tau, d_c, d_Fn, d_T = K[0, 9], K[0, 12], K[0, 10], K[0, 11]
             d_Ft = d_tau * a_tau + d_c * a_c
             d_Ml = d_Ft * ri - d_T * a_tau
             for row in (0, 2, 4):

@@ -249,9 +249,13 @@ def _fd_G(L, u, z, r, b, state, h):
     (dict(shear_state=True), 0.1),
     (dict(shear_state=True, standstill_speed=0.5, grouser_height=0.005, grouser_count=12), 0.1),
     (dict(shear_state=True, skid_reversal=True), 0.002),
-])
+    (dict(soil=_soil(DRY, n1=0.3, n2=0.5, n_beta=0.6)), 0.1),
+    (dict(soil=_soil(DRY, n_beta=0.6), combined_slip=True, skid_reversal=True), 0.1),
+], ids=["combined+grousers+front", "shear_state", "shear_state+blend+grousers",
+        "shear_state+reversal, creeping", "n1+n2+n_beta", "n_beta+combined+reversal"])
 def test_law_G_is_the_derivative_with_features(kw, speed):
-    L = BekkerLaw(soil=DRY, **kw)
+    kw = dict(kw)
+    L = BekkerLaw(soil=kw.pop("soil", DRY), **kw)
     rng = np.random.default_rng(3)
     nw = 6
     r, b = rng.uniform(0.1, 0.25, nw), rng.uniform(0.06, 0.15, nw)
