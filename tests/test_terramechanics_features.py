@@ -346,3 +346,24 @@ def test_mars_preset_is_its_cited_values_and_the_main_job_uses_it():
         dp = steady_state(soil, 0.125, 0.16, 110.0, slips, gravity=3.711)["drawbar_pull_N"]
         s0 = slips[np.argmax(dp > 0)]
         assert lo <= s0 <= hi, (soil.name, s0)
+
+
+def test_scenario_model_grousers_reach_the_law():
+    """[model] grouser_height / grouser_count go to a law that has them (bekker), unless
+    [contact.params] sets them; a law without grousers ignores them."""
+    from pathlib import Path
+    import tomllib
+    from rover_sim.scenario import ScenarioError, scenario_from_dict
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "rocker_bogie_flat_sand.toml"
+    raw = tomllib.loads(path.read_text())
+    raw["model"].update(grouser_height=0.007, grouser_count=20)
+    law = scenario_from_dict(raw, str(path)).law
+    assert (law.grouser_height, law.grouser_count) == (0.007, 20)
+    raw["contact"]["params"] = {"grouser_count": 12}
+    assert scenario_from_dict(raw, str(path)).law.grouser_count == 12
+    raw["contact"] = {"law": "coulomb"}
+    assert scenario_from_dict(raw, str(path)).law.name == "coulomb"
+    raw["contact"] = {"law": "bekker"}
+    raw["model"]["grouser_count"] = -1
+    with pytest.raises(ScenarioError, match="model.grouser_count"):
+        scenario_from_dict(raw, str(path))
