@@ -150,6 +150,15 @@ Return mapping (stable at any step; h = 1–2 ms used in the tests):
 * The two surfaces interact only through σ in f_s, and f_c does not depend on τ, so the staggered
   return (cap, then shear with the new σ) is the exact two-surface return, not an approximation.
 
+Grousers (issue 15; ``grouser_height`` h_g, ``grouser_count`` N_g, as in ``bekker``'s module
+docstring, Features, after Irani, Bauer & Warkentin 2011 and Wong's shearing surface through the
+lug tips): the band slips at the tip circle, v_j = (r + h_g) ω − v_x cos θ, its stresses act
+on it (r_s b and r_s² b in the shear resultants), and the N_g/(2π) grousers per radian add the
+Rankine passive thrust P = b[K_p γ h_g (h + h_g/2) + 2c√K_p h_g] of a grouser whose top is at
+depth h = r(cos θ − cos θ_f) to the band's strength, P N_g/(2π r_s b).  h_g = 0 or N_g = 0 is
+the smooth wheel bit for bit.  The other issue-15 features of ``bekker`` are here by
+construction (shear state, reversal, one limit on (τ_t, τ_l)) or do not apply (n(s)).
+
 Forces (same wrench and convention as every law, DESIGN §3): σ of the soil points is
 interpolated linearly in x to the rim points (constant beyond the outermost soil point, never
 across the ring seam); a rim point touches the soil where that σ > 0 and cos θ > cos θ_f (τ = κ = 0
@@ -330,6 +339,8 @@ class ElastoplasticLaw(ContactLaw):
     n_rim: int = param(120, "-", "rim material points per wheel over θ ∈ [−π/2, π/2]")
     damping_ratio: float = param(1.0, "-", "vertical damping ratio ζ_d: c_z = 2ζ_d sqrt(k_z F_n / g)")
     damping: float = param(0.0, "N·s/m", "constant vertical damping added per wheel")
+    grouser_height: float = param(0.0, "m", "grouser height h_g (0: smooth wheel; as bekker's)")
+    grouser_count: int = param(0, "-", "number of grousers around the rim (0: smooth wheel)")
 
     uses_soil = True
     dissipative = True
@@ -356,6 +367,9 @@ class ElastoplasticLaw(ContactLaw):
             object.__setattr__(self, name, check_int(name, getattr(self, name), 8, 4096))
         check_range("damping_ratio", self.damping_ratio, 0.0, 100.0)
         check_range("damping", self.damping, 0.0)
+        check_range("grouser_height", self.grouser_height, 0.0, 1.0)
+        object.__setattr__(self, "grouser_height", float(self.grouser_height))
+        object.__setattr__(self, "grouser_count", check_int("grouser_count", self.grouser_count, 0, 1000))
         object.__setattr__(self, "_cache", None)        # the last evaluate (problem, state, result)
         object.__setattr__(self, "_consts", self._kernel_constants())
 
@@ -382,6 +396,16 @@ class ElastoplasticLaw(ContactLaw):
         C[_C_EOED] = E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))   # as in k_n
         C[_C_ZDR] = self.zone_depth_ratio
         C[_C_DAMP], C[_C_DRATIO] = self.damping, self.damping_ratio
+        # grousers as in bekker (its module docstring, Features): shear at r + h_g, and per unit
+        # of rim angle (N_g/2π) the Rankine passive thrust b[K_p γ h_g (h + h_g/2) + 2c√K_p h_g];
+        # stored without the 1/(r_s b) and γ = ρ g that the kernel applies
+        on = self.grouser_height > 0.0 and self.grouser_count > 0
+        h_g = self.grouser_height if on else 0.0
+        g_t = self.grouser_count / (2.0 * math.pi) if on else 0.0
+        K_p = math.tan(math.pi / 4 + soil.friction_angle / 2) ** 2
+        C[_C_HG] = h_g
+        C[_C_GC] = g_t * h_g * 2.0 * soil.cohesion * math.sqrt(K_p)
+        C[_C_GG] = g_t * h_g * K_p * soil.density
         return C
 
     def initial_state(self, nw: int) -> ElastoplasticState:
@@ -487,7 +511,7 @@ class ElastoplasticLaw(ContactLaw):
 
 # the constants vector of ``ElastoplasticLaw._kernel_constants``
 (_C_C1, _C_C2, _C_REAR, _C_PEAK, _C_ENTRY, _C_REMOULD, _C_N, _C_KC, _C_KPHI, _C_COH, _C_TANPHI,
- _C_K, _C_KS, _C_EOED, _C_ZDR, _C_DAMP, _C_DRATIO, _C_SIZE) = range(18)
+ _C_K, _C_KS, _C_EOED, _C_ZDR, _C_DAMP, _C_DRATIO, _C_HG, _C_GC, _C_GG, _C_SIZE) = range(21)
 
 
 def _per_wheel(a, nw: int) -> np.ndarray:
@@ -695,6 +719,12 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
     adth = max(abs(dth), 1e-12)
     v_l = u_c[i, 1]
     tan_phi, coh = C[_C_TANPHI], C[_C_COH]
+    h_g = C[_C_HG]
+    grouser = h_g > 0.0
+    r_s = r + h_g if grouser else r                              # the shearing radius
+    rws = r_s * omega if grouser else rw
+    g_c = C[_C_GC] / r_s if grouser else 0.0                      # grouser thrust per rim angle,
+    g_g = C[_C_GG] * g / r_s if grouser else 0.0                  # as a stress: cohesion, weight
     wh = w * h
     S_sc = 0.0      # Σ w σ cos θ
     S_ss = 0.0      # Σ w σ sin θ
@@ -742,8 +772,10 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
             tt0, tl0, kap = 0.0, 0.0, 0.0
         else:
             tt0, tl0, kap = tau0[i, j, 0], tau0[i, j, 1], kappa0[i, j]
-        v_j = rw - v_x * (cs * hc - sn * hs)                     # at the mid-step angle
+        v_j = rws - v_x * (cs * hc - sn * hs)                    # at the mid-step angle
         tau_f = coh + sr * tan_phi
+        if grouser:
+            tau_f += g_c + g_g * (r * (cs - cos_f) + 0.5 * h_g)
         kh = kh0 * min(max((th_f - d * th) / adth, 0.0), 1.0)
         tt = tt0 + kh * v_j
         tl = tl0 - kh * v_l
@@ -789,9 +821,15 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
 
     # --- wrench (the Wong–Reece sums), damping, G
     rb = r * b
-    F_t = rb * (S_tc - S_ss)
-    F_n = rb * (S_sc + S_ts)
-    T = rb * r * S_t
+    if grouser:             # the band's stresses act on the tip circle r_s
+        rsb = r_s * b
+        F_t = rsb * S_tc - rb * S_ss
+        F_n = rb * S_sc + rsb * S_ts
+        T = rsb * r_s * S_t
+    else:
+        F_t = rb * (S_tc - S_ss)
+        F_n = rb * (S_sc + S_ts)
+        T = rb * r * S_t
     F_l = r * b * w * S_l
     on = 1.0 if contact else 0.0
     c_z = C[_C_DAMP] + 2.0 * C[_C_DRATIO] * math.sqrt(max(k_z, 0.0) * max(F_n, 0.0) / max(g, 1e-12))
@@ -801,10 +839,16 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
     lam[i, 1] = on * F_l
     lam[i, 2] = F_n_out if pushing else 0.0
     lam[i, 4] = on * (r * F_t - T)
-    dFt_dvt = -rb * S_cc
-    dFt_dwl = rb * r * (S_c - S_cc)
-    dT_dvt = -rb * r * S_c
-    dT_dwl = rb * r * r * (S_1 - S_c)
+    if grouser:             # ∂v_j/∂ω_l = r_s − r cos θ
+        dFt_dvt = -rsb * S_cc
+        dFt_dwl = rsb * (r_s * S_c - r * S_cc)
+        dT_dvt = -rsb * r_s * S_c
+        dT_dwl = rsb * r_s * (r_s * S_1 - r * S_c)
+    else:
+        dFt_dvt = -rb * S_cc
+        dFt_dwl = rb * r * (S_c - S_cc)
+        dT_dvt = -rb * r * S_c
+        dT_dwl = rb * r * r * (S_1 - S_c)
     G[i, 0, 0] = dFt_dvt * on
     G[i, 0, 4] = dFt_dwl * on
     G[i, 4, 0] = (r * dFt_dvt - dT_dvt) * on

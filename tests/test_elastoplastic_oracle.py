@@ -88,6 +88,7 @@ OPTIONS = {                        # every option of the law, one at a time, off
     "lattices": {"n_soil": 37, "n_rim": 53},
     "stiff_thin_zone": {"E": 60e6, "nu": 0.45, "zone_depth_ratio": 0.3, "shear_band": 0.02,
                         "remould_length": 1e-3},
+    "grousers": {"grouser_height": 0.01, "grouser_count": 20},      # issue 15
 }
 
 
@@ -219,6 +220,8 @@ def oracle_wheel(law, P, i, S, u_next, g):
     cst = constants(law, w.b)
     r = w.r
     rw = r * w.omega
+    grousers = law.grouser_height > 0 and law.grouser_count > 0
+    r_s = r + law.grouser_height if grousers else r
     d = 1.0 if (rw if abs(rw) >= abs(w.v_x) else w.v_x) >= 0.0 else -1.0
     z_new = max(w.z - h * w.v_n, 0.0)
     field = Field(law, r, z_new, w.slip, d)
@@ -282,10 +285,20 @@ def oracle_wheel(law, P, i, S, u_next, g):
             t0, k0 = [0.0, 0.0], 0.0
         else:
             t0, k0 = tau0[j], kappa0[j]
-        v_j = rw - w.v_x * math.cos(th + dth / 2)               # at the mid-step angle
+        # grousers (bekker's module docstring, Features): the band slips at the tip circle r_s,
+        # and N_g/(2π) grousers per radian add their Rankine passive thrust to the strength
+        v_j = r_s * w.omega - w.v_x * math.cos(th + dth / 2)   # at the mid-step angle
         f_in = 1.0 if dth == 0.0 else min(max((field.th_f - d * th) / abs(dth), 0.0), 1.0)
         tau_tr = (t0[0] + cst.k_s * f_in * h * v_j, t0[1] - cst.k_s * f_in * h * w.v_l)
-        t, kap, k_st = shear_return(tau_tr, k0, cst.c + sr * cst.tan_phi, cst)
+        strength = cst.c + sr * cst.tan_phi
+        if grousers:
+            depth = r * (math.cos(th) - field.cos_f)
+            K_p = math.tan(math.pi / 4 + law.soil.friction_angle / 2) ** 2
+            P = w.b * (K_p * law.soil.density * g * law.grouser_height
+                       * (depth + law.grouser_height / 2)
+                       + 2 * cst.c * math.sqrt(K_p) * law.grouser_height)
+            strength += law.grouser_count / (2 * math.pi) * P / (r_s * w.b)
+        t, kap, k_st = shear_return(tau_tr, k0, strength, cst)
         tau.append(t)
         kappa.append(kap)
         rows.append((th, sr, t[0], t[1], k_st))
@@ -293,9 +306,12 @@ def oracle_wheel(law, P, i, S, u_next, g):
 
     # ---- resultants (Wong–Reece sums), damping, G
     rb = r * w.b
-    F_n = rb * math.fsum(wq * (s_ * math.cos(th) + tt * math.sin(th)) for th, s_, tt, _, _ in rows)
-    F_t = rb * math.fsum(wq * (tt * math.cos(th) - s_ * math.sin(th)) for th, s_, tt, _, _ in rows)
-    T = r * rb * math.fsum(wq * tt for _, _, tt, _, _ in rows)
+    rsb = r_s * w.b                  # the band's stresses act on the tip circle
+    F_n = math.fsum(wq * (rb * s_ * math.cos(th) + rsb * tt * math.sin(th))
+                    for th, s_, tt, _, _ in rows)
+    F_t = math.fsum(wq * (rsb * tt * math.cos(th) - rb * s_ * math.sin(th))
+                    for th, s_, tt, _, _ in rows)
+    T = r_s * rsb * math.fsum(wq * tt for _, _, tt, _, _ in rows)
     F_l = rb * math.fsum(wq * tl for _, _, _, tl, _ in rows)
     c_z = law.damping + 2.0 * law.damping_ratio * math.sqrt(k_z * max(F_n, 0.0) / g)
     F_n_out = F_n - c_z * w.v_n
@@ -303,12 +319,12 @@ def oracle_wheel(law, P, i, S, u_next, g):
     G = np.zeros((6, 6))
     if w.contact:
         lam[:] = [F_t, F_l, max(F_n_out, 0.0), 0.0, r * F_t - T, 0.0]
-        # ∂τ_t = h k_st ∂v_j, v_j = rω_l − (v_t + r ω_l) cos θ; ∂τ_l = −h k_st ∂v_l
-        dvj = [(-math.cos(th), r * (1.0 - math.cos(th))) for th, *_ in rows]   # ∂/∂(v_t, ω_l)
+        # ∂τ_t = h k_st ∂v_j, v_j = r_s ω_l − (v_t + r ω_l) cos θ; ∂τ_l = −h k_st ∂v_l
+        dvj = [(-math.cos(th), r_s - r * math.cos(th)) for th, *_ in rows]   # ∂/∂(v_t, ω_l)
         for col, a in ((0, 0), (4, 1)):
-            dFt = rb * math.fsum(wq * math.cos(th) * h * k * dv[a]
-                                 for (th, _, _, _, k), dv in zip(rows, dvj))
-            dT = r * rb * math.fsum(wq * h * k * dv[a] for (_, _, _, _, k), dv in zip(rows, dvj))
+            dFt = rsb * math.fsum(wq * math.cos(th) * h * k * dv[a]
+                                  for (th, _, _, _, k), dv in zip(rows, dvj))
+            dT = r_s * rsb * math.fsum(wq * h * k * dv[a] for (_, _, _, _, k), dv in zip(rows, dvj))
             G[0, col] = dFt
             G[4, col] = r * dFt - dT
         G[1, 1] = -rb * math.fsum(wq * h * k for *_, k in rows)
