@@ -8,7 +8,9 @@ Pressure–sinkage (Bekker 1956, *Theory of Land Locomotion*; Wong, *Theory of G
 so ``k_c`` is in N/m^(n+1) and ``k_phi`` in N/m^(n+2).  An optional slip-dependent exponent
 ``n(s) = n + n1·s`` (Ding et al. 2011, J. Terramechanics 48(1), "Experimental study and analysis
 on driving wheels' performance for planetary exploration rovers moving in deformable soil") is
-carried as ``n1`` (0 = off).
+carried as ``n1`` (0 = off) for the driving side; ``n2`` is the skid side, n = n + n2·|s| for
+s < 0 (None: −n1, the same line through s = 0), and ``n_beta`` adds n_beta·|sin β| with the slip
+angle (issue 15; contact_laws.bekker's module docstring, Features).
 
 Shear strength (Mohr–Coulomb) and Janosi–Hanamoto (1961) shear stress–displacement:
 
@@ -26,7 +28,7 @@ in ``notes``, which values are typical choices rather than measurements (Wong's 
 Janosi K: we use ≈ 1 cm for firm soil and ≈ 2.5 cm for loose soil, the customary values).
 
 Soil files (TOML, DESIGN §6) carry exactly the keys ``n, k_c, k_phi, cohesion, friction_angle_deg,
-K`` (required), ``c1, c2, n1, density, name, source, K_y, notes`` (optional, SI units, the friction
+K`` (required), ``c1, c2, n1, n2, n_beta, density, name, source, K_y, notes`` (optional, SI units, the friction
 angle in degrees) and a table ``[extras]`` for law-specific constants (an elastic modulus for the
 elastoplastic law, say).  Any other key is an error.  Errors are :class:`SoilFileError`, one line
 ``"<origin>: <field>: <problem>"``.

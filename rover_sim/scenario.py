@@ -156,7 +156,7 @@ class ModelSpec:
     wheel_radius: float | None = key(None, "override every wheel's radius", "m", lo=0.0, lo_open=True)
     wheel_width: float | None = key(None, "override every wheel's width", "m", lo=0.0, lo_open=True)
     grouser_height: float | None = key(None, "grouser height of every wheel (laws that model "
-                                       "grousers: bekker)", "m", lo=0.0, hi=1.0)
+                                       "grousers: bekker, elastoplastic)", "m", lo=0.0, hi=1.0)
     grouser_count: int | None = key(None, "grousers around each wheel's rim (with grouser_height)",
                                     kind=int, lo=0, hi=1000)
 
@@ -890,7 +890,7 @@ def schema_text() -> str:
         lines.append(f"[[{sec}]]" if sec == "commands" else f"[{sec}]")
         if sec == "soil":
             lines.append("  (any soil-file key inline: n, k_c, k_phi, cohesion, friction_angle_deg, "
-                         "K, c1, c2, n1, density, K_y, name, source, notes, [extras])")
+                         "K, c1, c2, n1, n2, n_beta, density, K_y, name, source, notes, [extras])")
         for name, f in _keys(cls).items():
             m = f.metadata
             kind = m["kind"] if isinstance(m["kind"], str) else m["kind"].__name__
