@@ -938,6 +938,14 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
                 a = min(max(a, _RATIO_MIN), _RATIO_MAX)
             ext[0, i], ext[1, i] = theta_f, a * theta_f
             continue
+        s_vt, s_wl = s_v, ri * q                         # ∂s/∂v_t, ∂s/∂ω_l of the slip used
+        if hold:
+            # with the shear state the rolling law sees the slip faded like its shear, s f: at
+            # creep speeds the regularised slip swings from 0 to −1 within mm/s, and with it
+            # θ_m and σ, so the load on a stopping wheel would jump
+            s_vt = f * s_v + s * df_q * vx
+            s_wl = f * ri * q + s * df_q * ri * (vx + V)
+            s = f * s
         dz = z_p * FD_REL + FD_ABS
         ds = math.copysign(FD_REL, -s)                   # step into [−1, 1]
         theta_f, a, n = _wong_reece_row(z_p, s, ri, bi, tb, tab, prm, lateral, bulldozing,
@@ -956,8 +964,8 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
         # (v_x = v_t + r ω_l and V = r ω_l: ∂s/∂v_t = s_v, ∂s/∂ω_l = r q; ∂z⁺/∂v_n = −h)
         for k in range(4):
             row = 4 if k == 3 else k
-            G[i, row, 0] = O[2, k] * s_v
-            G[i, row, 4] = O[2, k] * (ri * q)
+            G[i, row, 0] = O[2, k] * s_vt
+            G[i, row, 4] = O[2, k] * s_wl
             G[i, row, 2] = O[1, k] * -h
         G[i, 2, 2] -= c_z
         F_tau, F_c, T0 = Kd[0, 0], Kd[0, 1], Kd[0, 4]
@@ -1164,14 +1172,15 @@ class BekkerLaw(ContactLaw):
         F_l  = f F_l,roll + (1 − f) (−H_y m j_l/|j| − c_l v_l)
 
     f the standstill factor of the wheel's speed: the rolling law above ``standstill_speed``, the
-    patch spring at rest.  So a stopped wheel holds any tangential load below m(L/K) H_x — the
-    soil's strength over the patch — and slides at the strength beyond it
-    (tests/test_parking.py: the rocker–bogie held on 20° of dry sand creeps < 1 mm/min; on 34°
-    it slides).  Between rest and ``standstill_speed`` the rolling law's locked-wheel shear,
-    faded by f, acts as a steep dashpot (the regularised slip rises from 0 to −1 within
-    millimetres per second), so the hold builds while the wheel creeps at f·F_roll ≈ load:
-    with the default 5 mm/s that takes tens of seconds; 0.02–0.05 m/s lets it build in a few
-    (wheels that drive turn at rω ≫ that, where f = 1).  The spring returns what it stores:
+    patch spring at rest; and the rolling law then takes the slip faded as its shear, s f (at creep
+    speeds the regularised slip swings from 0 to −1 within mm/s, and with it θ_m and σ: the load
+    on a stopping wheel jumped and rocked a held rocker–bogie down the slope; measured).  So a
+    stopped wheel holds any tangential load below m(L/K) H_x — the soil's strength over the patch
+    — and slides at the strength beyond it (tests/test_parking.py: the rocker–bogie held on 20°
+    of dry sand settles and then does not move; on 34° it slides).  The patch is renewed as the
+    wheel travels, so with the default ``standstill_speed`` of 5 mm/s the hold builds only while
+    the wheel creeps at ≈ 2 mm/s and settling takes tens of seconds; 0.02–0.05 m/s settles it in
+    4–8 s (wheels that drive turn at rω ≫ that, where f = 1).  The spring returns what it stores:
     with ``shear_state`` the tangential power is not ≤ 0 at every instant (elastic soil).
     Off (the default), the state is empty and the law is today's.
 

@@ -44,11 +44,8 @@ def _parked(angle_deg: float, duration: float, shear_state: bool, law: str = "be
         raw["contact"] = {"law": law}
     elif shear_state:
         # a 5 cm/s blend: the wheels hand over from the rolling law to the patch spring above
-        # creep speeds, so the hold builds within a few seconds; vertical damping ratio 4: with
-        # 1–3 the held rover's heave/pitch mode, excited where the wheels hand over, rocks it
-        # down the slope in jerks for 20 s and more (measured; README, "Contact laws")
-        raw["contact"]["params"] = {"shear_state": True, "standstill_speed": 0.05,
-                                    "damping_ratio": 4.0}
+        # creep speeds, so the hold builds within a few seconds (README, "Contact laws")
+        raw["contact"]["params"] = {"shear_state": True, "standstill_speed": 0.05}
     r = build(scenario_from_dict(raw, str(SCENARIO)))
     rec = TraceRecorder()
     run(r, [rec])
