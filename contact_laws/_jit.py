@@ -10,7 +10,11 @@ equations (dense solves, scipy quadrature, Pinocchio's kinematics).
 Options, and why:
 
 - ``cache=True``: the first call compiles (seconds) and writes the machine code next to the source
-  (or in Numba's user cache when that is not writable); later processes load it.
+  (or in Numba's user cache when that is not writable); later processes load it.  Numba checks
+  only the stamp of the file that defines a cached function, not of the kernels it calls in other
+  modules (the fused step in ``rover_sim/step.py`` inlines every law): an edited law would run its
+  old machine code.  So at import :func:`_drop_stale_cache` hashes the sources of both packages'
+  kernel modules and, when the hash changed, removes their cached machine code (the next run compiles afresh).
 - ``error_model="numpy"``: division by zero gives ``inf``/``nan`` as the NumPy path does, instead
   of raising, and costs no check per division.
 - no ``fastmath``: IEEE arithmetic, so a run is bit-identical from one process to the next (and
@@ -23,6 +27,7 @@ Options, and why:
 """
 from __future__ import annotations
 
+import hashlib
 import os
 
 import numba as _numba  # a required dependency
@@ -31,6 +36,46 @@ if os.environ.get("ROVER_SIM_JIT", "1").strip().lower() in ("0", "false", "no", 
     _numba = None  # the kernels run interpreted
 
 ENABLED: bool = _numba is not None
+_PACKAGES = ("contact_laws", "rover_sim")
+_STAMP = "rover_sim_kernels.sha256"
+
+
+def _drop_stale_cache(root: str | None = None) -> None:
+    """Remove both packages' Numba cache files when any of their kernel modules changed (module
+    docstring); ``root`` holds the two package directories (default: where this file is)."""
+    root = root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    dirs = [os.path.join(root, p) for p in _PACKAGES]
+    h = hashlib.sha256()
+    for d in dirs:
+        for f in sorted(os.listdir(d)):
+            if f.endswith(".py"):
+                with open(os.path.join(d, f), "rb") as fh:
+                    src = fh.read()
+                if b"njit" in src:  # a module with kernels (editing the CLI recompiles nothing)
+                    h.update(f.encode() + b"\0" + src)
+    digest = h.hexdigest()
+    stamp = os.path.join(dirs[0], "__pycache__", _STAMP)
+    try:
+        with open(stamp) as fh:
+            if fh.read().strip() == digest:
+                return
+    except OSError:
+        pass
+    try:  # a read-only install: Numba caches elsewhere, and its sources do not change in place
+        for d in dirs:
+            cache = os.path.join(d, "__pycache__")
+            for f in os.listdir(cache) if os.path.isdir(cache) else ():
+                if f.endswith((".nbi", ".nbc")):
+                    os.remove(os.path.join(cache, f))
+        os.makedirs(os.path.dirname(stamp), exist_ok=True)
+        with open(stamp, "w") as fh:
+            fh.write(digest + "\n")
+    except OSError:
+        pass
+
+
+if ENABLED:
+    _drop_stale_cache()
 
 
 def njit(fn=None, *, reduce: bool = False, inline: bool = False):

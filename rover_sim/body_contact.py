@@ -13,7 +13,8 @@ which tends to ``exp(−d t / I)`` as h → 0 (tests/test_joint_limits.py).
 - position limit (revolute with limits, prismatic), lower ``q ≥ q_lo`` with gap ``g = q − q_lo``:
   ``a = e_j``, ``μ ≥ 0``, ``w = a·v_{k+1} − b ≥ 0``, ``μ w = 0`` with ``b = −g/h`` when ``g ≥ 0``
   (the joint may reach the limit this step, not pass it: q_{k+1} = q_k + h v_{k+1} ≥ q_lo) and
-  ``b = −α g/h`` when over it (Baumgarte, the step's α); the upper limit with ``a = −e_j``;
+  ``b = min(−α g/h, 1 rad/s or m/s)`` when over it (Baumgarte, the step's α, its speed capped
+  by :data:`LIMIT_RECOVERY_MAX`); the upper limit with ``a = −e_j``;
 - Coulomb joint friction ``<dynamics friction="F">`` (N·m or N): ``a = e_j``, ``b = 0``,
   ``|μ| ≤ h F`` (a bounded constraint force, never ``−F sign(q̇)``): the joint sticks while the
   torque that holds it is below F and otherwise slides with ``−F`` against its velocity.
@@ -73,6 +74,9 @@ JOINT_MODES = ("passive", "held", "free")
 # A limit row joins the solve when the gap is below this plus twice the step's travel (rad or m):
 # far from the limit it cannot bind, and leaving it out keeps the step what it was.
 LIMIT_ZONE = 1e-2
+# rad/s or m/s: the fastest a joint found past its limit is brought back (Baumgarte's α g/h would
+# fling a joint that starts far past it, e.g. a rig placed for an implausible wheel radius)
+LIMIT_RECOVERY_MAX = 1.0
 BOX_TOL = 1e-13            # N·s, m/s: the box active set's tolerance on μ and w
 BOX_ITER = 30
 BODY_MAX_ITER, BODY_SLIP_TOL, BODY_DIR_TOL = 30, 1e-6, 1e-6
@@ -516,7 +520,7 @@ def _stack_rows(q, h, alpha, A_J, b_J, box, vals, cand, nB, A_C, nC, A, bb, lo, 
             sgn = 1.0 if kind == KIND_LOWER else -1.0
             g = sgn * (q[iq] - vals[k])
             A[r_, iv] = sgn
-            bb[r_] = -g / h if g >= 0.0 else -alpha * g / h
+            bb[r_] = -g / h if g >= 0.0 else min(-alpha * g / h, LIMIT_RECOVERY_MAX)
             lo[r_], hi[r_] = 0.0, np.inf
     A[nJ + nB:] = A_C[:nC]
 

@@ -241,3 +241,20 @@ def test_mimic_pair_on_its_limits_redundant_rows_stay_solvable():
     assert d.q[ql] == pytest.approx(0.6, abs=1e-6)
     assert d.q[qr] == pytest.approx(-0.6, abs=1e-6)
     assert abs(d.q[ql] + d.q[qr]) < 1e-9
+
+
+def test_a_joint_started_far_past_its_limit_returns_at_the_capped_speed():
+    """Baumgarte's α g/h would fling a joint that starts 2 rad past its stop (≈ 400 rad/s at
+    h = 1 ms); the recovery speed is capped at LIMIT_RECOVERY_MAX: the first step comes back at
+    exactly that speed (gravity then pulls it on towards the stop, and it ends inside its limits)."""
+    from rover_sim.body_contact import LIMIT_RECOVERY_MAX
+
+    sim = _sim("pendulum_limited.urdf")
+    iq, iv = sim.model.iq("arm_joint"), sim.model.iv("arm_joint")
+    q0 = sim.model.neutral()
+    q0[iq] = 2.5                                # 2 rad past the +0.5 rad stop
+    speeds, qs = [], []
+    _steps(sim, q0, np.zeros(sim.model.nv), 4000,
+           lambda d: (speeds.append(abs(d.v[iv])), qs.append(d.q[iq])))
+    assert speeds[0] == pytest.approx(LIMIT_RECOVERY_MAX, rel=1e-6)
+    assert np.all(np.abs(qs[-500:]) <= 0.5 + TOL["limit"])

@@ -137,10 +137,12 @@ def test_sinkage_beyond_half_the_radius_warns_with_the_rest_sinkage():
 
 
 def test_chassis_below_the_surface_warns_from_the_first_record():
-    """Started 0.3 m into the ground with no contact forces: the chassis box's bottom is
+    """Started 0.3 m into the ground with no contact forces (no wheel law, no body contact: with
+    it the start is raised until no body is below): the chassis box's bottom is
     0.3 − (r + 0.10 − 0.06) = 0.14 m below at t = 0, and falls freely from there."""
     sink = 0.3
-    r, tr, obs = simulate(MIRROR, "contact.law=null", f"initial.sink={sink}", "sim.duration=0.2",
+    r, tr, obs = simulate(MIRROR, "contact.law=null", "model.body_contact=false",
+                          f"initial.sink={sink}", "sim.duration=0.2",
                           "commands[0].values=[0,0,0]", "record.dt=0.001")
     below = sink - (gen.M4_R + 0.10 - gen.M4_CHASSIS[2] / 2)
     ch = [w for w in obs.warnings if w["kind"] == "chassis"]
@@ -181,7 +183,8 @@ def test_short_runs_do_not_call_a_wheel_unloaded():
 
 def test_cli_prints_counts_and_stores_the_warnings(tmp_path, capsys):
     out = tmp_path / "t.npz"
-    rc = main(["run", str(MIRROR), "--set", "contact.law=null", "--set", "initial.sink=0.3",
+    rc = main(["run", str(MIRROR), "--set", "contact.law=null", "--set", "model.body_contact=false",
+               "--set", "initial.sink=0.3",
                "--set", "sim.duration=0.1", "-o", str(out)])
     stdout, err = capsys.readouterr()
     assert rc == 0, err
