@@ -3,6 +3,10 @@
     rover-sim run SCENARIO.toml [-o TRACE.npz] [--law NAME] [--set KEY=VALUE ...]
     rover-sim sweep SCENARIO.toml --slips 0.1,0.2,... [-o OUT.csv] [--plot OUT.png] [--jobs N]
     rover-sim wheel --law NAME --soil PRESET_OR_FILE --radius R --width B --load W --slip S[,S...]
+                    [--slip-angle DEG[,DEG...]] [--grouser-height M --grouser-count N]
+    rover-sim wheel --soil PRESET_OR_FILE --conditions FILE.csv      (one prediction per row)
+    rover-sim fit DATA.csv --soil START --fit k_phi,phi,K,... -o FITTED.toml [--plot FIT.png]
+                  [--test TEST.csv | --holdout FRACTION --seed N]
     rover-sim plot TRACE.npz -o OUT.png
     rover-sim play TRACE.npz [--html OUT.html]
     rover-sim check SCENARIO.toml      rover-sim laws      rover-sim soils      rover-sim schema
@@ -39,9 +43,11 @@ def _bad_input() -> tuple[type[BaseException], ...]:
     from .scenario import ScenarioError
     from .terrain import TerrainError
     from .trace import TraceError
+    from .conditions import ConditionsError
+    from .fit import FitError
 
     return (CliError, ScenarioError, ModelError, TerrainError, SoilFileError, ParameterError,
-            TraceError, SimulationDiverged)
+            TraceError, SimulationDiverged, ConditionsError, FitError)
 
 
 def _floats(text: str, option: str) -> list[float]:
@@ -316,6 +322,11 @@ def cmd_wheel(args) -> int:
     from .scenario import ScenarioError, apply_override
     from .testbed import wheel_scenario, wheel_table
 
+    if args.conditions or args.slip_angle or args.grouser_height or args.grouser_count:
+        return _wheel_solver(args)
+    for opt in ("radius", "width", "load", "slip"):
+        if getattr(args, opt) is None:
+            raise CliError(f"--{opt}: required (or give --conditions FILE.csv)")
     slips = _floats(args.slip, "--slip")
     try:
         get_law(args.law)
@@ -336,6 +347,123 @@ def cmd_wheel(args) -> int:
     extra = ("steady",) if how.startswith("steady") else ("steady", "time_s", "carriage_speed_m_s",
                                                          "wheel_speed_rad_s")
     _print_rows(rows, how, args.output, extra)
+    return 0
+
+
+def _solver_law(args, option: str):
+    """The bekker law of ``--soil`` and ``--param`` (the solver path of wheel and fit)."""
+    from contact_laws.base import ParameterError, make_law
+    from contact_laws.soil import resolve_soil
+
+    from .scenario import apply_override
+
+    if args.law != "bekker":
+        raise CliError(f"{option}: needs the steady-state solver of the bekker law, not --law {args.law}")
+    params: dict[str, Any] = {}
+    for p in args.param or ():
+        apply_override(params, p, "rover-sim")
+    soil = resolve_soil(**_soil_table(args.soil), origin=args.soil)
+    try:
+        return make_law("bekker", params, soil)
+    except ParameterError as exc:
+        raise CliError(f"--param {exc.field}: {str(exc)[len(exc.field) + 2:]}") from None
+
+
+def _wheel_solver(args) -> int:
+    """``wheel`` with slip angles, grousers or a conditions file: the bekker solver per row."""
+    from .conditions import (Conditions, predict, predictions_csv, read_conditions,
+                             solver_accepts, steady_state_options)
+
+    law = _solver_law(args, "--conditions" if args.conditions else "--slip-angle")
+    if args.conditions:
+        cond = read_conditions(args.conditions)
+    else:
+        for opt in ("radius", "width", "load", "slip"):
+            if getattr(args, opt) is None:
+                raise CliError(f"--{opt}: required (or give --conditions FILE.csv)")
+        slips = _floats(args.slip, "--slip")
+        angles = _degrees(args.slip_angle or "0")
+        if (args.grouser_height or args.grouser_count) and not solver_accepts("grouser_height"):
+            raise CliError("--grouser-height: this version of the bekker law has no grouser model")
+        n = len(slips) * len(angles)
+        ones = np.ones(n)
+        cond = Conditions("rover-sim wheel", tuple(f"beta{a:g}_s{s:g}" for a in angles for s in slips),
+                          args.radius * ones, args.width * ones, args.load * ones,
+                          np.array([s for _ in angles for s in slips]),
+                          np.radians([a for a in angles for _ in slips]),
+                          (args.grouser_height or 0.0) * ones, float(args.grouser_count or 0) * ones)
+    pred = predict(cond, law.soil, steady_state_options(law), args.gravity)
+    text = predictions_csv(cond, pred)
+    if args.output:
+        _write_text(args.output, text, ".csv")
+        print(f"rover-sim: {len(cond)} rows (steady-state solver of law 'bekker') -> {args.output}",
+              file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    for i in np.flatnonzero(~pred["converged"]):
+        print(f"rover-sim: warning: {cond.ids[i]}: the soil does not carry the load within z <= r "
+              "(NaN row)", file=sys.stderr)
+    return 0
+
+
+def _write_text(path: str, text: str, suffix: str) -> None:
+    from .trace import atomic_write
+
+    def _write(tmp: str) -> None:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+
+    atomic_write(path, _write, suffix=suffix)
+
+
+def _degrees(text: str) -> list[float]:
+    out = []
+    for piece in text.split(","):
+        try:
+            a = float(piece)
+        except ValueError:
+            raise CliError(f"--slip-angle: not a number: {piece.strip()!r}") from None
+        if not (abs(a) < 90.0):
+            raise CliError(f"--slip-angle: {a:g} deg outside (-90, 90)")
+        out.append(a)
+    return out
+
+
+def cmd_fit(args) -> int:
+    """``fit``: the logic is :mod:`rover_sim.fit`; here the options and the files."""
+    from . import fit as F
+    from .conditions import read_conditions, steady_state_options
+
+    law = _solver_law(args, "--law")
+    cond = read_conditions(args.data)
+    specs = F.parse_params(args.fit, law.soil, args.bound or ())
+    scales = {}
+    for item in args.scale or ():
+        q, sep, v = item.partition("=")
+        try:
+            scales[q.strip()] = float(v)
+        except ValueError:
+            raise CliError(f"--scale: expected QUANTITY=VALUE, got {item!r}") from None
+    if args.test and args.holdout is not None:
+        raise CliError("--test: give either --test or --holdout, not both")
+    train, test = cond, None
+    if args.test:
+        test = read_conditions(args.test)
+    elif args.holdout is not None:
+        train, test = F.holdout_split(cond, args.holdout, args.seed)
+    res = F.fit(train, law.soil, specs, steady_state_options(law), args.weights, scales, args.gravity)
+    held = F.heldout_errors(res, train, test, args.gravity) if test is not None else None
+    command = "rover-sim fit " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["fit"] else sys.argv[1:])
+    text = F.fitted_toml(res, train, command, held)
+    if args.plot:
+        F.plot_fit(args.plot, res, train, test, held["_pred"] if held else None,
+                   f"rover-sim fit: {os.path.basename(args.data)}")
+    _write_text(args.output, text, ".toml")
+    print(F.summary_text(res, train, held, per_point=args.verbose))
+    print(f"rover-sim: fitted soil -> {args.output}" + (f", plot -> {args.plot}" if args.plot else ""),
+          file=sys.stderr)
+    for name, side in res.at_bound.items():
+        print(f"rover-sim: warning: {name} ended at its {side} bound", file=sys.stderr)
     return 0
 
 
@@ -504,10 +632,16 @@ def make_parser() -> argparse.ArgumentParser:
                                    "(bekker), else the dynamic test bed with this wheel.")
     p.add_argument("--law", default="bekker", help="contact law (default: %(default)s)")
     p.add_argument("--soil", required=True, metavar="PRESET_OR_FILE", help="soil preset or TOML file")
-    p.add_argument("--radius", type=_positive, required=True, metavar="R", help="wheel radius [m]")
-    p.add_argument("--width", type=_positive, required=True, metavar="B", help="wheel width [m]")
-    p.add_argument("--load", type=_positive, required=True, metavar="W", help="wheel load [N]")
-    p.add_argument("--slip", required=True, metavar="S[,S...]", help="slip ratio(s) in [-1, 1]")
+    p.add_argument("--radius", type=_positive, metavar="R", help="wheel radius [m]")
+    p.add_argument("--width", type=_positive, metavar="B", help="wheel width [m]")
+    p.add_argument("--load", type=_positive, metavar="W", help="wheel load [N]")
+    p.add_argument("--slip", metavar="S[,S...]", help="slip ratio(s) in [-1, 1]")
+    p.add_argument("--slip-angle", metavar="DEG[,DEG...]",
+                   help="slip angle(s) β [deg]: one row per angle and slip (bekker solver)")
+    p.add_argument("--grouser-height", type=_positive, metavar="M", help="grouser height [m]")
+    p.add_argument("--grouser-count", type=int, metavar="N", help="number of grousers")
+    p.add_argument("--conditions", metavar="FILE.csv",
+                   help="one prediction per row of a measured-conditions CSV (README)")
     p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a law parameter (repeatable)")
     p.add_argument("--gravity", type=float, default=9.81, help="m/s² (dynamic test bed, bulldozing)")
     p.add_argument("--dt", type=_positive, default=1e-3, help="s, dynamic test bed step")
@@ -515,6 +649,30 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="processes (dynamic test bed)")
     p.add_argument("-o", "--output", metavar="OUT.csv", help="CSV file instead of stdout")
     p.set_defaults(func=cmd_wheel)
+
+    p = sub.add_parser("fit", help="fit soil parameters to measured single-wheel conditions",
+                       description="Bounded weighted least squares of the bekker steady state "
+                                   "against a conditions CSV (README, Command line).")
+    p.set_defaults(func=cmd_fit)
+    p.add_argument("data", metavar="DATA.csv", help="measured conditions (training rows)")
+    p.add_argument("--law", default="bekker", help="contact law (default: %(default)s; bekker only)")
+    p.add_argument("--soil", required=True, metavar="START", help="start soil: preset or TOML file")
+    p.add_argument("--fit", required=True, metavar="P1,P2,...",
+                   help="parameters: n, k_c, k_phi, cohesion, phi, K, K_y, c1, c2, n1, density, "
+                        "sinkage_offset")
+    p.add_argument("--bound", action="append", metavar="NAME=LO:HI", help="a parameter's range")
+    p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a law parameter (repeatable)")
+    p.add_argument("--weights", choices=("scale", "std"), default="scale",
+                   help="σ of a residual: load/radius scales (default) or the rows' _std columns")
+    p.add_argument("--scale", action="append", metavar="QUANTITY=A",
+                   help="per-quantity scale a_q (σ = a_q × load, load×radius or radius)")
+    p.add_argument("--test", metavar="TEST.csv", help="held-out rows in another file")
+    p.add_argument("--holdout", type=float, metavar="FRACTION", help="hold out this share of the rows")
+    p.add_argument("--seed", type=int, default=0, help="seed of the --holdout split (default 0)")
+    p.add_argument("--gravity", type=float, default=9.81, help="m/s² (bulldozing)")
+    p.add_argument("-o", "--output", required=True, metavar="FITTED.toml", help="the fitted soil file")
+    p.add_argument("--plot", metavar="FIT.png", help="measured against predicted")
+    p.add_argument("-v", "--verbose", action="store_true", help="also print the residual per point")
 
     p = sub.add_parser("plot", help="plot a trace (slip, sinkage, forces per wheel, base path)")
     p.add_argument("trace", help="trace .npz")
