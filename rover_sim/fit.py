@@ -26,8 +26,8 @@ Jacobian of e at θ̂ in the search variables u, m residuals and p parameters,
     s² = Σ e² / (m − p),        Cov(u) = s² (Jᵀ J)⁺,        σ_θ = |dθ/du| σ_u
 
 (the covariance scaled by the residual variance, so that it does not rely on the weights being
-true standard deviations).  A parameter within 1e-3 of its range from a bound is flagged: its σ is
-then not meaningful (the constraint, not the data, holds it).
+true standard deviations).  A parameter that ends on an active bound, or within 1 % of its search
+range from one, is flagged: its σ is then not meaningful (the constraint, not the data, holds it).
 
 Held-out error.  On rows not used in the fit, per quantity, RMS(y − m) beside the RMS of the
 training-mean baseline (predict every held-out row by the mean of that quantity over the training
@@ -55,7 +55,7 @@ __all__ = ["FitError", "ParamSpec", "FitResult", "PARAMS", "parse_params", "fit"
            "heldout_errors", "fitted_toml", "summary_text", "plot_fit", "UNFIT_RESIDUAL"]
 
 UNFIT_RESIDUAL = 10.0     # e of a prediction the model cannot make (load not carried)
-AT_BOUND = 1e-3           # fraction of the range from a bound at which a parameter is flagged
+AT_BOUND = 1e-2           # fraction of the search range from a bound at which a parameter is flagged
 DIFF_STEP = 1e-4          # difference step in u (fraction of the parameter's search range)
 SOLVER_RTOL = 1e-10       # |ln F_n − ln W| of the steady-state solver inside a fit (smooth residuals)
 
@@ -88,7 +88,10 @@ class ParamSpec:
     def from_soil(self, soil) -> float:
         if self.soil_field is None:
             return 0.0
-        v = float(getattr(soil, self.soil_field))
+        v = getattr(soil, self.soil_field)
+        if v is None and self.soil_field == "n2":   # the skid exponent defaults to −n1 (bekker)
+            v = -soil.n1
+        v = float(v)
         return math.degrees(v) if self.deg else v
 
 
@@ -103,6 +106,8 @@ PARAMS: dict[str, ParamSpec] = {p.name: p for p in (
     ParamSpec("c1", "c1", "-", 0.02, 0.9),
     ParamSpec("c2", "c2", "-", -0.5, 0.9),
     ParamSpec("n1", "n1", "-", -0.5, 1.0),
+    ParamSpec("n2", "n2", "-", -0.5, 1.5),         # skid-side slip–sinkage (soils that have it)
+    ParamSpec("n_beta", "n_beta", "-", -0.5, 2.0),  # slip-angle sinkage exponent (likewise)
     ParamSpec("density", "density", "kg/m³", 500.0, 3000.0),
     ParamSpec("sinkage_offset", None, "m", -0.03, 0.03),
 )}
@@ -139,11 +144,12 @@ def parse_params(text: str, soil, bounds: Sequence[str] = (), option: str = "--f
             raise FitError("--bound", key, f"not among the fitted parameters ({', '.join(names)})")
         given[key] = (lo, hi)
     extra = set(_soil_numeric_fields(soil)) - {p.soil_field for p in PARAMS.values()}
+    known = {k for k, p in PARAMS.items() if p.soil_field is None or hasattr(soil, p.soil_field)}
     out = []
     for n in names:
         if names.count(n) > 1:
             raise FitError(option, n, "given twice")
-        if n in PARAMS:
+        if n in PARAMS and (PARAMS[n].soil_field is None or hasattr(soil, PARAMS[n].soil_field)):
             spec = PARAMS[n]
         elif n in extra:
             if n not in given:
@@ -152,7 +158,7 @@ def parse_params(text: str, soil, bounds: Sequence[str] = (), option: str = "--f
             spec = ParamSpec(n, n, "", *given[n])
         else:
             raise FitError(option, n, "unknown parameter (known: " + ", ".join(
-                sorted(set(PARAMS) | extra)) + ")")
+                sorted(known | extra)) + ")")
         if n in given:
             spec = dataclasses.replace(spec, lo=given[n][0], hi=given[n][1])
         if spec.log and spec.lo <= 0.0:
@@ -320,10 +326,10 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
     values = {s.name: v for s, v in zip(specs, vals)}
     sigma = {s.name: abs(_dv_du(s, v)) * su for s, v, su in zip(specs, vals, sd_u)}
     flagged = {}
-    for s, u in zip(specs, res.x):
-        if u <= AT_BOUND:
+    for s, u, act in zip(specs, res.x, res.active_mask):
+        if u <= AT_BOUND or act < 0:
             flagged[s.name] = "lower"
-        elif u >= 1.0 - AT_BOUND:
+        elif u >= 1.0 - AT_BOUND or act > 0:
             flagged[s.name] = "upper"
     per_q, rms = {}, {}
     for q in qs:
