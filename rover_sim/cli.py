@@ -451,7 +451,8 @@ def cmd_fit(args) -> int:
         test = read_conditions(args.test)
     elif args.holdout is not None:
         train, test = F.holdout_split(cond, args.holdout, args.seed)
-    res = F.fit(train, law.soil, specs, steady_state_options(law), args.weights, scales, args.gravity)
+    res = F.fit(train, law.soil, specs, steady_state_options(law), args.weights, scales, args.gravity,
+                starts=args.starts, seed=args.seed)
     held = F.heldout_errors(res, train, test, args.gravity) if test is not None else None
     command = "rover-sim fit " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["fit"] else sys.argv[1:])
     text = F.fitted_toml(res, train, command, held)
@@ -668,7 +669,10 @@ def make_parser() -> argparse.ArgumentParser:
                    help="per-quantity scale a_q (σ = a_q × load, load×radius or radius)")
     p.add_argument("--test", metavar="TEST.csv", help="held-out rows in another file")
     p.add_argument("--holdout", type=float, metavar="FRACTION", help="hold out this share of the rows")
-    p.add_argument("--seed", type=int, default=0, help="seed of the --holdout split (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the --holdout split and of the extra --starts (default 0)")
+    p.add_argument("--starts", type=int, default=1, metavar="N",
+                   help="multi-start: the start soil and N-1 random starts, the best kept")
     p.add_argument("--gravity", type=float, default=9.81, help="m/s² (bulldozing)")
     p.add_argument("-o", "--output", required=True, metavar="FITTED.toml", help="the fitted soil file")
     p.add_argument("--plot", metavar="FIT.png", help="measured against predicted")

@@ -260,8 +260,14 @@ class FitResult:
 
 def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str, Any] | None = None,
         weights: str = "scale", scales: Mapping[str, float] | None = None, gravity: float = 9.81,
-        start: Mapping[str, float] | None = None, max_nfev: int = 200) -> FitResult:
-    """Fit ``specs`` of ``soil`` to the measured values of ``cond`` (module docstring)."""
+        start: Mapping[str, float] | None = None, max_nfev: int = 200, starts: int = 1,
+        seed: int = 0) -> FitResult:
+    """Fit ``specs`` of ``soil`` to the measured values of ``cond`` (module docstring).
+
+    ``starts`` > 1: a multi-start search (Wong–Reece fits have local minima): the start soil,
+    then ``starts − 1`` starts drawn uniformly in the middle 90 % of each search range from
+    ``numpy.random.default_rng(seed)``; the least-squares solution of lowest cost is kept.
+    """
     from scipy.optimize import least_squares
 
     from contact_laws.base import ParameterError
@@ -310,8 +316,17 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
         e, _ = residuals(cond, pred, sig)
         return e
 
-    res = least_squares(fun, u0, bounds=(np.zeros(p), np.ones(p)), method="trf", x_scale=1.0,
-                        diff_step=DIFF_STEP, max_nfev=max_nfev)
+    if starts < 1:
+        raise FitError("--starts", "starts", f"must be >= 1, got {starts!r}")
+    rng = np.random.default_rng(seed)
+    inits = [u0] + [rng.uniform(0.05, 0.95, p) for _ in range(starts - 1)]
+    res, nfev = None, 0
+    for ui in inits:
+        r_i = least_squares(fun, ui, bounds=(np.zeros(p), np.ones(p)), method="trf", x_scale=1.0,
+                            diff_step=DIFF_STEP, max_nfev=max_nfev)
+        nfev += r_i.nfev
+        if res is None or r_i.cost < res.cost:
+            res = r_i
     vals = values_of(res.x)
     soil_fit = soil_with(soil, specs, vals)
     pred = model(cond, soil_fit, opts, _offset(specs, vals), gravity)
@@ -338,7 +353,7 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
         d = (pred[q] - cond.measured[q])[mq]
         rms[q] = float(np.sqrt(np.nanmean(d ** 2))) if d.size else math.nan
     return FitResult(list(specs), x0, values, sigma, flagged, soil_fit, _offset(specs, vals), pred,
-                     per_q, rms, s2, n_rows, m, n_unfit, float(res.cost), int(res.nfev),
+                     per_q, rms, s2, n_rows, m, n_unfit, float(res.cost), int(nfev),
                      bool(res.success), str(res.message), time.perf_counter() - t0, weights, scales,
                      {k: v for k, v in opts.items()}, corr)
 
