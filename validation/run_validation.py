@@ -18,6 +18,9 @@ Cases (sources in the report; no number here is read off a figure):
    the side force against slip angle, steady state and the dynamic rig with a yawed wheel.
 5. The measured CMU single-wheel data (``../shared/data``): one soil per wheel fitted by least
    squares (k_φ, φ, K) on the β = 0 rows, then each law's trends against the measured ones.
+6. Held-out validation (``validation/heldout.py``): declared training splits of the CMU and
+   digitised data, errors on the unseen rows against the training-mean baseline, an ablation of
+   the law's features, and issue 15's targets (reported, met or not; not among the checks).
 
 The checks at the end compare numbers against stated bounds; ``tests/test_validation.py`` runs
 this script (slow marker) and fails when any check fails.
@@ -767,7 +770,7 @@ def _f(x, fmt=".3g"):
     return format(x, fmt)
 
 
-def report(res: dict[str, Any], pngs: list[str]) -> str:
+def report(res: dict[str, Any], pngs: list[str], heldout_lines: Sequence[str] = ()) -> str:
     L: list[str] = []
     meta = res["meta"]
     L += ["# rover_sim single-wheel validation", "",
@@ -958,6 +961,7 @@ def report(res: dict[str, Any], pngs: list[str]) -> str:
             L.append(f"| {x['beta_deg']:g} | {x['Vry_nom_mm_s']:g} | {x['slip_data']:+.2f} | {x['slip_wheel']:+.2f} | "
                      f"{x['Flat_meas_N']:.1f} | {x['Flat_bekker_N']:.1f} |")
         L += ["", f"![CMU {wheel}](cmu_{wheel}.png)"]
+    L += [""] + list(heldout_lines)
     L += ["", "## Sources", ""] + [f"- {k}: {v}" for k, v in SOURCES.items()]
     L.append("")
     return "\n".join(L)
@@ -996,6 +1000,18 @@ def _headline(res: dict[str, Any]) -> list[str]:
             f"but not on the skid side ({t['bekker']['dz_skid_mm']:+.1f} vs {t['measured']['dz_skid_mm']:+.1f} mm); "
             f"the locked wheel pulls {t['bekker']['dp_at_locked_N']:.0f} N vs measured {t['measured']['dp_at_locked_N']:.0f} N "
             "(bulldozing, not modelled).")
+    if "heldout" in res:
+        ho = res["heldout"]
+        tg = [t for d in ho["datasets"] for t in d["targets"]]
+        lug = [lg for lg in ho["lugged"] if lg["target"]]
+        parts = []
+        for d in ho["datasets"]:
+            h = d["final"]["held"]
+            parts.append(f"{d['key']} ({d['split']}): DP RMS {h['drawbar_pull_N']['rms_rel'] * 100:.0f} % of W, "
+                         f"sinkage RMS {h['sinkage_m']['rms'] * 1e3:.1f} mm ({h['sinkage_m']['ratio']:.2f}× the "
+                         "training-mean baseline's)")
+        lines.append(f"- Held-out (section 6): {sum(t['passed'] for t in tg) + sum(bool(lg['passed']) for lg in lug)} "
+                     f"of {len(tg) + len(lug)} of issue 15's targets met; " + "; ".join(parts) + ".")
     return lines
 
 
@@ -1035,6 +1051,12 @@ def run(out_dir: str = HERE, jobs: int = 2, log: Callable[[str], None] = print,
         "dynamic": dyn,
     }
     res["checks"] = checks(res)
+    if HERE not in sys.path:
+        sys.path.insert(0, HERE)
+    import heldout
+
+    log("validation: held-out fits (validation/heldout.py)")
+    res["heldout"] = heldout.run(log)
     res["meta"] = {"date": _dt.date.today().isoformat(), "versions": versions, "jobs": jobs,
                    "runtime_s": time.perf_counter() - t0, "command": COMMAND, "n_dynamic_runs": len(all_jobs),
                    "dynamic_wall_s": float(sum(d.get("wall_s", 0.0) for d in dyn.values()))}
@@ -1042,7 +1064,8 @@ def run(out_dir: str = HERE, jobs: int = 2, log: Callable[[str], None] = print,
         res["meta"].update(reused_from=reuse, runtime_s=reused_meta.get("runtime_s", math.nan),
                            jobs=reused_meta.get("jobs", jobs))
     pngs = plots(res, out_dir)
-    text = report(res, pngs)
+    held_pngs = heldout.plots(res["heldout"], out_dir)
+    text = report(res, pngs, heldout.markdown(res["heldout"], held_pngs))
     from rover_sim.trace import atomic_write
 
     def _w(content):
