@@ -201,8 +201,26 @@ def run_dataset(ds: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
         log(f"heldout: {ds['key']}: {label}: {time.perf_counter() - t0:.1f} s")
     out["unavailable"] = [f[0] for f in FEATURES if not available(f)]
     out["final"] = out["ablation"][-1]
+    if ds["kind"] == "cmu":
+        # sensitivity, not a model: the lab's own slip, 1 − V/V_ry with V the whole carriage speed,
+        # given to the law as if it were the slip along the heading (DESIGN §3 is what the law uses)
+        fs = [f for f in feats if f[0] in out["final"]["features"]]
+        alt = dataclasses.replace(cond, slip=_file_slip(ds["file"]))
+        train = _smooth(alt.subset(train_mask), any("grousers" in f[1] for f in fs))
+        test = _smooth(alt.subset(test_mask), any("grousers" in f[1] for f in fs))
+        res = _fit(train, soil, _fit_names(ds["fit"], fs, train), ds["scales"], _options(fs))
+        out["sensitivity"] = [dict(label=f"{out['final']['label']}, slip = 1 − V/V_ry with the whole "
+                                         "carriage speed V (the lab's convention, not DESIGN §3)",
+                                   features=[f[0] for f in fs], **_summary(res, train, test))]
     out["targets"] = targets(ds, out["final"])
     return out
+
+
+def _file_slip(name: str) -> np.ndarray:
+    import csv
+
+    with open(os.path.join(DATA, name), newline="", encoding="utf-8") as fh:
+        return np.array([float(r["slip_file"]) for r in csv.DictReader(fh)])
 
 
 def targets(ds: dict, fin: dict) -> list[dict[str, Any]]:
@@ -361,7 +379,7 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
               "the ratio to the training-mean baseline):", "",
               "| model | fitted | " + " | ".join(f"{q} RMS" for q in qs) + " | DP RMS / W |",
               "|---|---|" + "---|" * len(qs) + "---|"]
-        for row in d["ablation"]:
+        for row in d["ablation"] + d.get("sensitivity", []):
             cells = []
             for q in qs:
                 hq = row["held"][q]
@@ -372,6 +390,11 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
                 fitted += " [at bound: " + ", ".join(row["at_bound"]) + "]"
             L.append(f"| {row['label']} | {fitted} | " + " | ".join(cells) +
                      f" | {_f(row['held']['drawbar_pull_N']['rms_rel'])} |")
+        if d.get("sensitivity"):
+            L += ["", "The last row is a sensitivity check, not a model: the data's own slip column "
+                  "(the lab defines slip with the whole carriage speed V, not its component along "
+                  "the wheel's heading) given to the law as the heading slip. The law itself uses "
+                  "DESIGN §3's heading slip, which the converted file carries."]
         base = d["ablation"][0]["held"]
         L += ["", "Training-mean baseline RMS: " + ", ".join(
             f"{q} {_f(base[q]['baseline_rms'] * (1e3 if q == 'sinkage_m' else 1.0))}"
