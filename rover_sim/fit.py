@@ -107,7 +107,7 @@ PARAMS: dict[str, ParamSpec] = {p.name: p for p in (
     ParamSpec("c2", "c2", "-", -0.5, 0.9),
     ParamSpec("n1", "n1", "-", -0.5, 1.0),
     ParamSpec("n2", "n2", "-", -0.5, 1.5),         # skid-side slip–sinkage (soils that have it)
-    ParamSpec("n_beta", "n_beta", "-", -0.5, 2.0),  # slip-angle sinkage exponent (likewise)
+    ParamSpec("n_beta", "n_beta", "-", 0.0, 2.0),   # slip-angle sinkage exponent (likewise)
     ParamSpec("density", "density", "kg/m³", 500.0, 3000.0),
     ParamSpec("sinkage_offset", None, "m", -0.03, 0.03),
 )}

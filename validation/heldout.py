@@ -97,7 +97,8 @@ DATASETS = (
          targets=("dp_rel", 0.15), kind="cmu"),
     dict(key="ding2011_smooth", file="ding2011_smooth.csv",
          soil=lambda: load_soil_file(os.path.join(DATA, "soils", "ding2011.toml")),
-         fit=("k_phi", "phi", "K"), scales=DING_SCALES, split="fit on s ≤ 0.2, predict s = 0.3–0.6",
+         fit=("k_phi", "phi", "K"), drop=("phi",), scales=DING_SCALES,
+         split="fit on s ≤ 0.2, predict s = 0.3–0.6",
          train=lambda c: c.slip <= 0.2 + 1e-9, test=lambda c: c.slip >= 0.3 - 1e-9,
          targets=("dp_rel", 0.08), kind="ding"),
 )
@@ -137,18 +138,28 @@ def _options(features) -> dict[str, Any]:
     return out
 
 
-def _fit_names(base, features, train: Conditions) -> list[str]:
-    names = list(base)
+def _fit_names(base, features, train: Conditions, drop=()) -> tuple[list[str], list[str]]:
+    """The parameters to fit and notes on those held at their start value: a feature parameter
+    the training rows cannot inform (n1 without driving rows, n2 without skid rows, n_β without
+    yawed rows), and base parameters dropped in ``drop`` order to keep no more parameters than
+    training rows (``rover-sim fit`` refuses fewer rows than parameters)."""
+    names, notes = list(base), []
+    why = {"n1": (lambda: np.any(train.slip > 0.05), "no driving rows"),
+           "n2": (lambda: np.any(train.slip < -0.05), "no skid rows"),
+           "n_beta": (lambda: np.any(train.slip_angle != 0.0), "no yawed rows")}
     for _, _, params in features:
         for p in params:
-            if p == "n1" and not np.any(train.slip > 0.05):
-                continue                       # no driving rows to learn it from
-            if p == "n2" and not np.any(train.slip < -0.05):
-                continue
-            if p == "n_beta" and not np.any(train.slip_angle != 0.0):
+            if p in why and not why[p][0]():
+                notes.append(f"{p} held at its start value ({why[p][1]} to learn it from)")
                 continue
             names.append(p)
-    return names
+    for p in drop:
+        if len(names) <= len(train):
+            break
+        if p in names:
+            names.remove(p)
+            notes.append(f"{p} held at the published value (no more parameters than training rows)")
+    return names, notes
 
 
 def _smooth(c: Conditions, grousers: bool) -> Conditions:
@@ -186,7 +197,11 @@ def run_dataset(ds: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
                                train_ids=[i for i, m in zip(cond.ids, train_mask) if m],
                                test_ids=[i for i, m in zip(cond.ids, test_mask) if m],
                                scales=ds["scales"], start=soil_to_mapping(soil), ablation=[])
-    feats = [f for f in FEATURES if available(f)]
+    has_grousers = bool(np.any((cond.grouser_height > 0.0) & (cond.grouser_count > 0)))
+    feats = [f for f in FEATURES if available(f) and (has_grousers or "grousers" not in f[1])]
+    out["not_applicable"] = [] if has_grousers else [
+        "grousers: " + ("the grouser count is not published for this wheel" if np.any(cond.grouser_height > 0)
+                        else "a smooth wheel")]
     configs = [("today's law (no new feature)", [])] + [(f"+ {f[0]}", [f]) for f in feats]
     if len(feats) > 1:
         configs.append(("all available features", feats))
@@ -195,8 +210,9 @@ def run_dataset(ds: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
         train = _smooth(cond.subset(train_mask), grousers)
         test = _smooth(cond.subset(test_mask), grousers)
         t0 = time.perf_counter()
-        res = _fit(train, soil, _fit_names(ds["fit"], fs, train), ds["scales"], _options(fs))
-        row = dict(label=label, features=[f[0] for f in fs], **_summary(res, train, test))
+        names, notes = _fit_names(ds["fit"], fs, train, ds.get("drop", ()))
+        res = _fit(train, soil, names, ds["scales"], _options(fs))
+        row = dict(label=label, features=[f[0] for f in fs], notes=notes, **_summary(res, train, test))
         out["ablation"].append(row)
         log(f"heldout: {ds['key']}: {label}: {time.perf_counter() - t0:.1f} s")
     out["unavailable"] = [f[0] for f in FEATURES if not available(f)]
@@ -208,10 +224,11 @@ def run_dataset(ds: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
         alt = dataclasses.replace(cond, slip=_file_slip(ds["file"]))
         train = _smooth(alt.subset(train_mask), any("grousers" in f[1] for f in fs))
         test = _smooth(alt.subset(test_mask), any("grousers" in f[1] for f in fs))
-        res = _fit(train, soil, _fit_names(ds["fit"], fs, train), ds["scales"], _options(fs))
+        names, notes = _fit_names(ds["fit"], fs, train, ds.get("drop", ()))
+        res = _fit(train, soil, names, ds["scales"], _options(fs))
         out["sensitivity"] = [dict(label=f"{out['final']['label']}, slip = 1 − V/V_ry with the whole "
                                          "carriage speed V (the lab's convention, not DESIGN §3)",
-                                   features=[f[0] for f in fs], **_summary(res, train, test))]
+                                   features=[f[0] for f in fs], notes=notes, **_summary(res, train, test))]
     out["targets"] = targets(ds, out["final"])
     return out
 
@@ -262,7 +279,7 @@ def run_lugged(lg: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
     fit_info = None
     if lg["smooth"]:
         smooth = read_conditions(os.path.join(DATA, lg["smooth"]))
-        names = _fit_names(lg["fit"], [f for f in FEATURES if available(f)], smooth)
+        names, _ = _fit_names(lg["fit"], [f for f in FEATURES if available(f)], smooth)
         res = _fit(smooth, soil, names, lg["scales"], opts)
         soil, opts = res.soil, {k: v for k, v in res.options.items() if k != "rtol"}
         fit_info = dict(values=res.values, sigma=res.sigma, at_bound=res.at_bound, names=names)
@@ -363,7 +380,10 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
               "field of that name), so not in the ablation: " + "; ".join(unavailable) + ".", ""]
     for d in res["datasets"]:
         fin = d["final"]
-        L += [f"{h}# {d['key']}: {d['split']}", "",
+        L += [f"{h}# {d['key']}: {d['split']}", ""]
+        if d.get("not_applicable") and not any("grousers" in u for u in unavailable):
+            L += ["Not applicable here: " + "; ".join(d["not_applicable"]) + ".", ""]
+        L += [
               f"`validation/data/{d['file']}` (sha256 `{d['sha256'][:16]}…`): {d['n_train']} training "
               f"rows, {d['n_test']} held-out rows. Residual scales a_q: " +
               ", ".join(f"{q} {v:g}" for q, v in d["scales"].items()) + ".", "",
@@ -388,6 +408,8 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
             fitted = ", ".join(f"{k} {_f(v, '.3g')}" for k, v in row["values"].items())
             if row["at_bound"]:
                 fitted += " [at bound: " + ", ".join(row["at_bound"]) + "]"
+            if row.get("notes"):
+                fitted += "; " + "; ".join(row["notes"])
             L.append(f"| {row['label']} | {fitted} | " + " | ".join(cells) +
                      f" | {_f(row['held']['drawbar_pull_N']['rms_rel'])} |")
         if d.get("sensitivity"):
