@@ -6,6 +6,7 @@ of rows into solver calls must not change an answer); bad files against the one-
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import os
@@ -165,3 +166,28 @@ def test_cmu_slip_along_heading_matches_file_at_beta_0():
     assert len(locked) == 6 and np.all(c.slip[locked] == -1.0)
     i = c.ids.index("cmu_smooth_b60_v3")
     assert c.slip[i] == pytest.approx((3.002 - 4.997) / 4.997, abs=1e-6)
+
+
+def test_cli_wheel_grousers(capsys):
+    """With a law version that models grousers, --grouser-height/--grouser-count give the same rows
+    as a conditions file with those columns (and differ from the smooth wheel); without one, exit 2
+    naming the option."""
+    from rover_sim.conditions import Conditions, solver_accepts
+
+    argv = ["wheel", "--soil", "dry_sand", "--radius", "0.1", "--width", "0.08", "--load", "40",
+            "--slip", "0.1,0.3", "--grouser-height", "0.01", "--grouser-count", "16"]
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    if not solver_accepts("grouser_height"):
+        assert rc == 2 and "--grouser-height" in err
+        return
+    assert rc == 0
+    rows = list(csv.DictReader(io.StringIO(out)))
+    one = np.ones(2)
+    c = Conditions("x", ("a", "b"), 0.1 * one, 0.08 * one, 40 * one, np.array([0.1, 0.3]), 0 * one,
+                   0.01 * one, 16 * one)
+    p = predict(c, get_soil("dry_sand"))
+    smooth = predict(dataclasses.replace(c, grouser_height=0 * one, grouser_count=0 * one),
+                     get_soil("dry_sand"))
+    assert [float(r["drawbar_pull_N"]) for r in rows] == pytest.approx(p["drawbar_pull_N"], rel=1e-9)
+    assert np.all(p["drawbar_pull_N"] != smooth["drawbar_pull_N"])
