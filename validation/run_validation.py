@@ -778,7 +778,10 @@ def report(res: dict[str, Any], pngs: list[str], heldout_lines: Sequence[str] = 
           f"the PNGs next to it). Generated {meta['date']} with rover_sim {meta['versions']['rover_sim']}, "
           f"numpy {meta['versions']['numpy']}, scipy {meta['versions']['scipy']}, pinocchio "
           f"{meta['versions'].get('pinocchio', '?')}; {meta['runtime_s']:.0f} s on {meta['jobs']} process(es). "
-          "Checked by `tests/test_validation.py` (slow marker).", "",
+          "Checked by `tests/test_validation.py` (slow marker)."
+          + (f" This rendering reused the dynamic test-bed runs of an earlier run "
+             f"(`--reuse-dynamic {meta['reused_from']}`); everything else was recomputed."
+             if meta.get("reused_from") else ""), "",
           "Nothing in this report was read off a figure: every published number below is a parameter "
           "or a test condition from a table (or its public transcription), or a measured value from a "
           "data file. Where no measured values are publicly available (Wong & Reece 1967, Ishigami 2007) "
