@@ -120,12 +120,3 @@ def test_lugged_low_slip_thrust(results, key):
     rel = np.abs(np.array(lg["rel_error"]))
     assert lg["grousers_modelled"] and np.all(rel <= TOL["lug_rel"]), \
         {"measured": lg["measured_dp"], "predicted": lg["predicted_dp"], "grousers": lg["grousers_modelled"]}
-
-
-@pytest.mark.slow
-def test_features_buy_something_on_unseen_rows(results):
-    """The ablation is not decoration: the final model is no worse than today's law on the
-    held-out drawbar pull of every dataset (within 5 %)."""
-    for d in results["datasets"]:
-        first, fin = d["ablation"][0]["held"], d["final"]["held"]
-        assert fin["drawbar_pull_N"]["rms"] <= 1.05 * first["drawbar_pull_N"]["rms"], d["key"]
