@@ -659,8 +659,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--law", default="bekker", help="contact law (default: %(default)s; bekker only)")
     p.add_argument("--soil", required=True, metavar="START", help="start soil: preset or TOML file")
     p.add_argument("--fit", required=True, metavar="P1,P2,...",
-                   help="parameters: n, k_c, k_phi, cohesion, phi, K, K_y, c1, c2, n1, density, "
-                        "sinkage_offset")
+                   help="parameters: n, k_c, k_phi, cohesion, phi (deg), K, K_y, c1, c2, n1, "
+                        "density, sinkage_offset (m), n2 and n_beta where the soil has them")
     p.add_argument("--bound", action="append", metavar="NAME=LO:HI", help="a parameter's range")
     p.add_argument("--param", action="append", metavar="KEY=VALUE", help="a law parameter (repeatable)")
     p.add_argument("--weights", choices=("scale", "std"), default="scale",
