@@ -305,7 +305,10 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
     def values_of(u):
         return [_from_u(s, float(min(max(ui, 0.0), 1.0))) for s, ui in zip(specs, u)]
 
+    calls = [0]      # model evaluations, the Jacobian's differences included (scipy's nfev omits them)
+
     def fun(u):
+        calls[0] += 1
         vals = values_of(u)
         try:
             sl = soil_with(soil, specs, vals)
@@ -320,11 +323,10 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
         raise FitError("--starts", "starts", f"must be >= 1, got {starts!r}")
     rng = np.random.default_rng(seed)
     inits = [u0] + [rng.uniform(0.05, 0.95, p) for _ in range(starts - 1)]
-    res, nfev = None, 0
+    res = None
     for ui in inits:
         r_i = least_squares(fun, ui, bounds=(np.zeros(p), np.ones(p)), method="trf", x_scale=1.0,
                             diff_step=DIFF_STEP, max_nfev=max_nfev)
-        nfev += r_i.nfev
         if res is None or r_i.cost < res.cost:
             res = r_i
     vals = values_of(res.x)
@@ -353,7 +355,7 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
         d = (pred[q] - cond.measured[q])[mq]
         rms[q] = float(np.sqrt(np.nanmean(d ** 2))) if d.size else math.nan
     return FitResult(list(specs), x0, values, sigma, flagged, soil_fit, _offset(specs, vals), pred,
-                     per_q, rms, s2, n_rows, m, n_unfit, float(res.cost), int(nfev),
+                     per_q, rms, s2, n_rows, m, n_unfit, float(res.cost), int(calls[0]),
                      bool(res.success), str(res.message), time.perf_counter() - t0, weights, scales,
                      {k: v for k, v in opts.items()}, corr)
 
