@@ -392,6 +392,7 @@ def _wheel_solver(args) -> int:
                           np.array([s for _ in angles for s in slips]),
                           np.radians([a for a in angles for _ in slips]),
                           (args.grouser_height or 0.0) * ones, float(args.grouser_count or 0) * ones)
+    _warn_grousers(cond)
     pred = predict(cond, law.soil, steady_state_options(law), args.gravity)
     text = predictions_csv(cond, pred)
     if args.output:
@@ -404,6 +405,15 @@ def _wheel_solver(args) -> int:
         print(f"rover-sim: warning: {cond.ids[i]}: the soil does not carry the load within z <= r "
               "(NaN row)", file=sys.stderr)
     return 0
+
+
+def _warn_grousers(cond) -> None:
+    from .conditions import smooth_by_default
+
+    n = smooth_by_default(cond)
+    if n:
+        print(f"rover-sim: warning: {cond.file}: {n} rows give grouser_height_m without "
+              "grouser_count: predicted as smooth wheels", file=sys.stderr)
 
 
 def _write_text(path: str, text: str, suffix: str) -> None:
@@ -446,6 +456,7 @@ def cmd_fit(args) -> int:
             raise CliError(f"--scale: expected QUANTITY=VALUE, got {item!r}") from None
     if args.test and args.holdout is not None:
         raise CliError("--test: give either --test or --holdout, not both")
+    _warn_grousers(cond)
     train, test = cond, None
     if args.test:
         test = read_conditions(args.test)

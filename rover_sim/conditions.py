@@ -262,6 +262,12 @@ def predict(cond: Conditions, soil, options: Mapping[str, Any] | None = None,
     return out
 
 
+def smooth_by_default(cond: Conditions) -> int:
+    """Rows that give a grouser height without a grouser count: the law predicts them as smooth
+    wheels (the CLI warns)."""
+    return int(np.count_nonzero((cond.grouser_height > 0.0) & (cond.grouser_count == 0)))
+
+
 def predictions_csv(cond: Conditions, pred: Mapping[str, np.ndarray]) -> str:
     """The prediction table: the steady-state columns of DESIGN §6 in their order, ``steady``,
     then ``id``, ``slip_angle_deg`` and ``lateral_force_N``; one row per condition, in order."""

@@ -191,3 +191,12 @@ def test_cli_wheel_grousers(capsys):
                      get_soil("dry_sand"))
     assert [float(r["drawbar_pull_N"]) for r in rows] == pytest.approx(p["drawbar_pull_N"], rel=1e-9)
     assert np.all(p["drawbar_pull_N"] != smooth["drawbar_pull_N"])
+
+
+def test_grouser_height_without_count_warns(tmp_path, capsys):
+    text = ("id,radius_m,width_m,load_N,slip,slip_angle_deg,grouser_height_m\n"
+            "a,0.1,0.08,40,0.2,0,0.005\n")
+    path = _write(tmp_path, text)
+    assert main(["wheel", "--soil", "dry_sand", "--conditions", path]) == 0
+    err = capsys.readouterr().err
+    assert "1 rows give grouser_height_m without grouser_count" in err
