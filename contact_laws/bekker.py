@@ -87,14 +87,18 @@ integrand written out from the equations below.
   in skid (ν = v/(rω) > 1) the slip velocity r_s ω − v cos θ of the rim is positive in front of
   the transition angle θ_t, cos θ_t = r_s/(r ν), and negative behind it; the soil is sheared
   forwards, then unloaded and sheared backwards.  With ``skid_reversal`` the displacement
-  restarts where the slip velocity changes sign:
+  restarts where the slip velocity changes sign, and the soil unloads from the stress it had
+  reached towards the opposite strength (Masing's rule on Janosi–Hanamoto; our choice: counting
+  j from zero at θ_t as Wong & Reece do makes τ jump there, which a fixed rule integrates at
+  O(1/n_quad): 11 % at 8 points, measured):
 
-      j(θ) = r_s (θ_s − θ) − r ν (sin θ_s − sin θ),   θ_s = θ_f (θ ≥ θ_t), θ_t (|θ| < θ_t), −θ_t
+      j_r(θ) = r_s (θ_s − θ) − r ν (sin θ_s − sin θ),   θ_s = θ_t for |θ| < θ_t, −θ_t below
+      τ = τ_max,x [m_t + (∓1 − m_t)(1 − exp(−|j_r|/K))],   m_t the mobilisation reached at θ_s
 
-  (it is the textbook j for a driven wheel, where the slip velocity never changes sign, and for
-  a locked one, θ_t = π/2 ≥ θ_f).  τ jumps at θ_t, inside a branch of the fixed rule: with 8
-  points the error against quad is up to 2.6 % of ∫|τ| (measured), against 4e-4 elsewhere.  The
-  peak-stress angle stays at (c1 + c2 s) θ_f (Wong & Reece II put it at θ_t; not done).
+  (in front of θ_t it is the textbook j; a driven wheel never reverses, nor does a locked one,
+  θ_t = π/2 ≥ θ_f).  τ is continuous with a kink at θ_t inside a branch of the fixed rule.  The
+  lateral shear behind θ_t is the planar one also with ``combined_slip``.  The peak-stress angle
+  stays at (c1 + c2 s) θ_f (Wong & Reece II put it at θ_t; not done).
 * Front bulldozing (``front_bulldozing``): the soil pushed ahead of a sinking or locked wheel
   resists with the passive earth pressure of the side-wall term over the wheel width at the
   sinkage z, R_f = b D1 (c z + D2 γ z²/2) (Bekker 1960 / Hegedus, in Ishigami 2007's notation),
@@ -402,6 +406,24 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
         rev = False
     sin_t = math.sin(theta_t)
     comb = prm[_COMB] != 0.0 and lateral and tan_beta != 0.0
+    m_t = m_t2 = 0.0
+    if rev:   # the mobilisation where the slip velocity reverses, at θ_t and at −θ_t
+        j_t = (theta_f - theta_t) * r_s - rnu * (sin_f - sin_t)
+        m_t = math.copysign(-math.expm1(-abs(j_t) * prm[_INVK]), j_t)
+        if comb:              # the combined law's longitudinal mobilisation at θ_t
+            jy_t = (theta_f - theta_t) * rnu * tan_beta
+            m_t = -math.expm1(-math.sqrt((j_t * prm[_INVK]) ** 2 + (jy_t * prm[_INVKY]) ** 2)) * \
+                j_t / math.sqrt(j_t * j_t + jy_t * jy_t)
+        j_t2 = 2.0 * (theta_t * r_s - rnu * sin_t)
+        m_t2 = m_t + (-1.0 - m_t) * -math.expm1(-abs(j_t2) * prm[_INVK])
+    sgn_b = 1.0 if tan_beta > 0.0 else -1.0
+    # n_β: ∂n/∂tan β = n_β sign(β) (1 + tan²β)^(−3/2), and ∂σ/∂n = σ ln(r X) (σ ∝ (r X)^n)
+    dn = 0.0
+    if nb != 0.0 and tan_beta != 0.0 and not near:      # (difference rows need no ∂/∂tan β)
+        q_b = 1.0 + tan_beta * tan_beta
+        dn = nb * sgn_b / (q_b * math.sqrt(q_b))
+    log_r = math.log(r) if dn != 0.0 else 0.0
+    dsc = dss = dme = 0.0
     hold = prm[_HOLD] != 0.0
     inv_K2, inv_Ky2 = prm[_INVK] * prm[_INVK], prm[_INVKY] * prm[_INVKY]
     sc = ss = tc = ts = t1 = me = md = be = bd = 0.0
@@ -428,8 +450,12 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 C[_X, k], C[_XN, k] = X, Xn
             sig = Xn * kk
             sig_f[i] = sig
+            dsig = sig * (math.log(X) + log_r) * dn if (dn != 0.0 and X > 0.0) else 0.0
+            sig_f[nq + i] = dsig
         else:
             sig = sig_f[i - nq]                          # rear node k mirrors front node i − nq
+            dsig = sig_f[i]
+        dtm = dsig * tan_phi                             # ∂τ_max/∂tan β through n_β
         tau_max = sig * tan_phi + c
         tau_xm = tau_max
         if grouser:
@@ -439,12 +465,21 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
             tau_xm = tau_max + g_c + g_g * (r * hh + 0.5 * h_g)
         dth = theta_f - th                               # θ_f − θ ≥ 0
         j = dth * r_s - rnu * (sin_f - st)               # shear displacement, m
-        if rev and th < theta_t:
+        revnode = rev and th < theta_t
+        if revnode:
+            # behind θ_t: unloading from the mobilisation reached, towards the opposite strength
+            # (Masing), with the displacement counted from where the slip velocity reversed
             if th >= -theta_t:
-                j = (theta_t - th) * r_s - rnu * (sin_t - st)
+                jr = (theta_t - th) * r_s - rnu * (sin_t - st)          # ≤ 0
+                mob = m_t + (-1.0 - m_t) * -math.expm1(-abs(jr) * prm[_INVK])
             else:
-                j = (-theta_t - th) * r_s - rnu * (-sin_t - st)
-        if comb:
+                jr = (-theta_t - th) * r_s - rnu * (-sin_t - st)        # ≥ 0
+                mob = m_t2 + (1.0 - m_t2) * -math.expm1(-abs(jr) * prm[_INVK])
+            tau = mob * tau_xm
+            dtau_n = mob * dtm
+            if not near:      # a consistent pair for a difference row whose node is not behind θ_t
+                C[_XJ, k], C[_EJ, k] = 0.0, 0.0
+        elif comb:
             jy = dth * rnu * tan_beta                    # Ishigami's j_y, signed
             jx_k, jy_k = j * prm[_INVK], jy * prm[_INVKY]
             rho_j = math.sqrt(jx_k * jx_k + jy_k * jy_k)
@@ -454,15 +489,18 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
             else:
                 ej = math.expm1(-rho_j)                  # −(mobilisation)
                 C[_XJ, k], C[_EJ, k] = -rho_j, ej
-            tau = tau_y = dty = dtx = 0.0
+            tau = tau_y = dty = dtx = dtau_n = 0.0
             if J > 0.0:
                 tau = -ej * tau_xm * j / J
                 tau_y = -ej * tau_max * jy / J
-                ep_r = (ej + 1.0) * (jy * inv_Ky2 / rho_j) / J      # e^{−ρ} ∂ρ/∂j_y / |j|
-                J3 = J * J * J
-                dj = dth * rnu                                      # ∂j_y/∂tan β
-                dty = tau_max * (ep_r * jy - ej * (j * j) / J3) * dj
-                dtx = tau_xm * (ep_r * j + ej * (j * jy) / J3) * dj
+                if not near:                             # ∂/∂tan β: the base row only
+                    dtau_n = -ej * (j / J) * dtm
+                    md += -ej * (jy / J) * dtm * w
+                    ep_r = (ej + 1.0) * (jy * inv_Ky2 / rho_j) / J  # e^{−ρ} ∂ρ/∂j_y / |j|
+                    J3 = J * J * J
+                    dj = dth * rnu                                  # ∂j_y/∂tan β
+                    dty = tau_max * (ep_r * jy - ej * (j * j) / J3) * dj
+                    dtx = tau_xm * (ep_r * j + ej * (j * jy) / J3) * dj
             me += tau_y * w
             md += dty * w
             dtx *= w
@@ -477,6 +515,14 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 ej = math.expm1(xj)
                 C[_XJ, k], C[_EJ, k] = xj, ej
             tau = math.copysign(ej, j) * tau_xm          # Janosi–Hanamoto, odd in j
+            dtau_n = math.copysign(ej, j) * dtm
+        if dn != 0.0:
+            dtw, dsw = dtau_n * w, dsig * w
+            dtc += dtw * ct
+            dts += dtw * st
+            dt1 += dtw
+            dsc += dsw * ct
+            dss += dsw * st
         sw, tw = sig * w, tau * w
         sc += sw * ct
         ss += sw * st
@@ -487,7 +533,7 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
             hx += tau_xm * w * ct
             hy += tau_max * w
             ht += tau_xm * w
-        if lat and not (comb and not bulldozing):
+        if lat and (not comb or bulldozing or revnode):
             xy = dth * a_y
             if near:
                 ey = _expm1_near(xy, C[_XY, k], C[_EY, k])
@@ -499,6 +545,11 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 mw = tau_max * w
                 me += mw * ey
                 md += mw * e4
+                dme += dtm * w * ey
+            elif revnode:                                # planar τ_y there, in combined's sums
+                mw = tau_max * w
+                me += -sgn_b * mw * ey
+                md += mw * e4 * rnu * prm[_INVKY] - sgn_b * dtm * w * ey
             if bulldozing:
                 hh = ct - cos_f
                 if hh < 0.0:
@@ -533,14 +584,17 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
                 Il, Id = be, bd
             Il = sgn * Il
             Id = abs(rnu) * -prm[_INVKY] * Id
+            if lateral and dn != 0.0:
+                Id += sgn * rb * dme
         K[2] = Il
         K[5] = Id
     K[6] = hx * rsb                                      # hold: r_s b ∫τ_max,x cos θ dθ
     K[7] = hy * rb                                       #       r b ∫τ_max dθ (lateral)
     K[8] = ht * rsb * r_s                                #       r_s² b ∫τ_max,x dθ
-    K[9] = dtc * rsb                                     # combined slip: ∂F_tau/∂tan β,
-    K[10] = dts * rsb                                    #   ∂F_n/∂tan β,
-    K[11] = dt1 * rsb * r_s                              #   ∂T/∂tan β
+    K[9] = dtc * rsb                                     # combined slip, n_β: ∂F_tau/∂tan β,
+    K[10] = dsc * rb + dts * rsb                         #   ∂F_n/∂tan β,
+    K[11] = dt1 * rsb * r_s                              #   ∂T/∂tan β,
+    K[12] = dss * rb                                     #   ∂F_c/∂tan β
     return theta_f, a, n
 
 
@@ -553,8 +607,8 @@ def _wong_reece_rows(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_r
     if s.shape[0] != m or r.shape[0] != m or b.shape[0] != m or tan_beta.shape[0] != m or \
             out.shape[0] != 11 or out.shape[1] != m:
         raise ValueError("row arrays differ in length")
-    K = np.empty(12)
-    sig_f = np.empty(tab.shape[1] // 2)
+    K = np.empty(13)
+    sig_f = np.empty(tab.shape[1])
     C = np.empty((9, tab.shape[1]))
     for i in range(m):
         theta_f, a, _ = _wong_reece_row(z[i], s[i], r[i], b[i], tan_beta[i], tab, prm, lateral,
@@ -846,10 +900,10 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
     tb_dep = comb or prm[_NB] != 0.0
     # rows (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds), (z⁺, s, tb + dtb); with shear_state and f < 1 the
     # hold strength at (z⁺, 0) and (z⁺ + dz, 0)
-    K = np.empty((6, 12))
+    K = np.empty((6, 13))
     Kd = np.empty((3, 5))           # F_tau, F_c, F_l, F_n, T and their ∂/∂z, ∂/∂s
     O = np.empty((3, 4))            # F_t, F_l, F_n, M_l and their ∂/∂z, ∂/∂s
-    sig_f = np.empty(tab.shape[1] // 2)
+    sig_f = np.empty(tab.shape[1])         # σ and ∂σ/∂tan β (n_β) of the front nodes
     C = np.empty((9, tab.shape[1]))
     for i in range(nw):
         lam[i, :] = 0.0
@@ -920,15 +974,8 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
             G[i, 1, 0] += b_vx
             G[i, 1, 4] += b_vx * ri
         if tb_dep:
-            if prm[_NB] != 0.0:      # n depends on β: a difference row
-                dtb = 1e-6 * (1.0 + abs(tb))
-                _wong_reece_row(z_p, s, ri, bi, tb + dtb, tab, prm, lateral, bulldozing,
-                                clip_ratio, gravity, K[3], sig_f, C, True, n)
-                d_tau, d_c = (K[3, 0] - K[0, 0]) / dtb, (K[3, 1] - K[0, 1]) / dtb
-                d_Fn = (K[3, 3] - K[0, 3]) / dtb
-                d_T = (K[3, 4] - K[0, 4]) / dtb
-            else:                    # combined slip alone: analytic in the base row
-                d_tau, d_c, d_Fn, d_T = K[0, 9], 0.0, K[0, 10], K[0, 11]
+            # analytic in the base row (combined slip, n_β)
+            d_tau, d_c, d_Fn, d_T = K[0, 9], K[0, 12], K[0, 10], K[0, 11]
             d_Ft = d_tau * a_tau + d_c * a_c
             d_Ml = d_Ft * ri - d_T * a_tau
             for row in (0, 2, 4):

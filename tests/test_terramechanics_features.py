@@ -27,9 +27,10 @@ from .test_bekker import problem_from_u, rolling_u
 TOL = {
     # kernel (8 GL points per branch) vs adaptive quad, relative to the gross magnitude ∫|terms|
     "quad_rel": 1e-3,
-    # skid reversal: τ jumps at ±θ_t inside a branch, which the fixed rule does not split; what
-    # was measured on the grid below at 8 points is ≤ 2.6e-2 (16 points: ≤ 1.2e-2)
-    "quad_rev_rel": 4e-2,
+    # skid reversal: τ has a kink at θ_t inside a branch (continuous: Masing unloading); measured
+    # on test_skid_reversal_grid's 99 cases ≤ 8.1e-4 at 8 points, ≤ 3.8e-5 at 16
+    "quad_rev_rel": 1e-3,
+    "quad_rev16_rel": 1e-4,
     "steady_rel": 2e-3,        # steady_state (16 points, Newton) vs quad + brentq
     "fd_rel": 1e-5,            # ∂F_l/∂tan β (analytic) vs central differences
     "G_rel": 1e-4,             # law G vs central differences of lam_w
@@ -75,6 +76,28 @@ def test_kernel_matches_quad_oracle(feat, soil):
             scale = ref["abs_" + key] + 1e-9
             e = abs(fast[key] - ref[key]) / scale
             assert e <= tol, (feat, soil.name, z, s, beta, key, fast[key], ref[key], e)
+
+
+def test_skid_reversal_grid():
+    """Skid reversal over soils, wheels, sinkages and mild skids where θ_t < θ_f (it acts)."""
+    worst = {8: 0.0, 16: 0.0}
+    n = 0
+    for soil in (DRY, DING, get_soil("lete_sand")):
+        for r, b in ((0.058, 0.05), (0.125, 0.16), (0.25, 0.15)):
+            for zr in (0.05, 0.1, 0.2, 0.3, 0.45):
+                for s in (-0.05, -0.1, -0.2, -0.3, -0.5):
+                    z = zr * r
+                    if math.acos(1 + s) >= math.acos(1 - z / r):   # cos θ_t = 1/ν = 1 + s
+                        continue
+                    n += 1
+                    ref = wong_reece_reference(z, s, r, b, soil, 0.0, 0.0, False, False, 9.81,
+                                               skid_reversal=True)
+                    for nq in worst:
+                        o = wong_reece(z, s, r, b, soil, n_quad=nq, skid_reversal=True)
+                        worst[nq] = max(worst[nq], *(abs(float(o[k][0]) - ref[k]) / ref["abs_" + k]
+                                                     for k in ("F_tau", "F_n", "T")))
+    assert n >= 90
+    assert worst[8] <= TOL["quad_rev_rel"] and worst[16] <= TOL["quad_rev16_rel"], worst
 
 
 def test_exponents_match_oracle_without_features():
@@ -201,12 +224,12 @@ def test_steady_state_with_features_matches_quad_and_brentq(feat):
         fast = steady_state(soil, 0.125, 0.16, 110.0, slips, beta=beta, gravity=3.711, **feat)
         ref = steady_state_reference(soil, 0.125, 0.16, 110.0, slips, beta=beta, gravity=3.711,
                                      **feat)
-        tol = TOL["quad_rev_rel"] if feat.get("skid_reversal") else TOL["steady_rel"]
+        tol = TOL["steady_rel"]
         e = np.abs(fast["sinkage_m"] - ref["sinkage_m"]) / ref["sinkage_m"]
         assert np.all(e <= tol), (beta, e)
         for key in ("drawbar_pull_N", "torque_Nm", "lateral_force_N"):
-            scale = np.maximum(np.abs(ref[key]), 0.05 * 110.0)
-            assert np.all(np.abs(fast[key] - ref[key]) <= tol * scale * 5), (key, beta)
+            scale = np.maximum(np.abs(ref[key]), 0.01 * 110.0)
+            assert np.all(np.abs(fast[key] - ref[key]) <= tol * scale), (key, beta)
 
 
 # ------------------------------------------------------------------------------ the law
@@ -226,9 +249,13 @@ def _fd_G(L, u, z, r, b, state, h):
     (dict(shear_state=True), 0.1),
     (dict(shear_state=True, standstill_speed=0.5, grouser_height=0.005, grouser_count=12), 0.1),
     (dict(shear_state=True, skid_reversal=True), 0.002),
-])
+    (dict(soil=_soil(DRY, n1=0.3, n2=0.5, n_beta=0.6)), 0.1),
+    (dict(soil=_soil(DRY, n_beta=0.6), combined_slip=True, skid_reversal=True), 0.1),
+], ids=["combined+grousers+front", "shear_state", "shear_state+blend+grousers",
+        "shear_state+reversal, creeping", "n1+n2+n_beta", "n_beta+combined+reversal"])
 def test_law_G_is_the_derivative_with_features(kw, speed):
-    L = BekkerLaw(soil=DRY, **kw)
+    kw = dict(kw)
+    L = BekkerLaw(soil=kw.pop("soil", DRY), **kw)
     rng = np.random.default_rng(3)
     nw = 6
     r, b = rng.uniform(0.1, 0.25, nw), rng.uniform(0.06, 0.15, nw)
@@ -286,3 +313,36 @@ def test_stopped_wheel_holds_below_strength_and_slides_beyond():
     assert abs(slide[-1] - slide[-501]) / (500 * 2e-3) > 5e-3     # > 5 mm/s: sliding
     old = _drag(BekkerLaw(soil=DRY), 0.6 * H_x, n_steps=2500)
     assert abs(old[-1] - old[-501]) / (500 * 2e-3) * 60.0 > 1e-2  # today's law creeps
+
+
+# ------------------------------------------------------------------------------ soils
+def test_soil_files_carry_the_new_exponents(tmp_path):
+    from contact_laws.soil import load_soil_file, resolve_soil, soil_to_toml
+    soil = _soil(DRY, n1=0.3, n2=0.6, n_beta=0.4)
+    f = tmp_path / "s.toml"
+    f.write_text(soil_to_toml(soil))
+    back = load_soil_file(f)
+    assert (back.n1, back.n2, back.n_beta) == (0.3, 0.6, 0.4)
+    # n2 unset follows n1 (one line) also when n1 is overridden inline
+    assert resolve_soil(preset="dry_sand", inline={"n1": 0.2}).n2 is None
+    with pytest.raises(Exception, match="n2"):
+        _soil(DRY, n2=-2.0)                      # n + n2 |s| must stay > 0
+
+
+def test_mars_preset_is_its_cited_values_and_the_main_job_uses_it():
+    """The values as the sources give them (Moore et al. 1987 crusty-to-cloddy; Ding et al. 2011
+    Table 2, also in shared/data/digitised/soil_simulants.csv), in the preset's SI units."""
+    from pathlib import Path
+    import tomllib
+    m = get_soil("mars_regolith")
+    assert (m.cohesion, round(math.degrees(m.friction_angle), 6), m.density) == (1100.0, 30.8, 1400.0)
+    assert (m.n, m.k_c, m.k_phi) == (1.1, 15.6e3, 2407.4e3) and 0.0097 <= m.K <= 0.0131
+    main = Path(__file__).resolve().parents[1] / "scenarios" / "rocker_bogie_flat_sand.toml"
+    assert tomllib.loads(main.read_text())["soil"]["preset"] == "mars_regolith"
+    # a MER-class wheel at Mars load: the free-driving slip (zero drawbar pull) is ~10 %, where
+    # Wong's dry sand needs ~50 % (the reason for the switch)
+    slips = np.linspace(0.0, 0.6, 61)
+    for soil, lo, hi in ((m, 0.05, 0.15), (DRY, 0.4, 0.6)):
+        dp = steady_state(soil, 0.125, 0.16, 110.0, slips, gravity=3.711)["drawbar_pull_N"]
+        s0 = slips[np.argmax(dp > 0)]
+        assert lo <= s0 <= hi, (soil.name, s0)
