@@ -839,3 +839,27 @@ def test_atomic_write_removes_its_temp_on_any_exception(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert mode == 0o666 & ~umask  # the usual mode, not mkstemp's 0600
+
+
+# ------------------------------------------------- fit and wheel --conditions (issue 15's files)
+DING = ROOT / "validation" / "data" / "ding2011_smooth.csv"
+
+
+def test_fit_checks_its_outputs_before_fitting_and_keeps_old_files(tmp_path, capsys):
+    old = tmp_path / "fitted.toml"
+    old.write_text("keep me\n")
+    (tmp_path / "plot.png").mkdir()          # --plot names a directory: refused before any work
+    rc, out, err = cli(capsys, "fit", DING, "--soil", "dry_sand", "--fit", "k_phi,phi",
+                       "-o", old, "--plot", tmp_path / "plot.png")
+    assert rc == 2 and "--plot" in one_line(err) and out == ""
+    assert old.read_text() == "keep me\n"
+    assert not [p for p in tmp_path.iterdir() if fileio.TMP_MARK in p.name]
+
+
+def test_conditions_file_that_is_not_a_regular_file(tmp_path, capsys):
+    rc, _, err = cli(capsys, "wheel", "--soil", "dry_sand", "--conditions", tmp_path)
+    assert rc == 2 and "is a directory" in one_line(err)
+    rc, _, err = cli(capsys, "fit", "/dev/zero", "--soil", "dry_sand", "--fit", "k_phi",
+                     "-o", tmp_path / "f.toml")
+    assert rc == 2 and "character device" in one_line(err)
+    assert list(tmp_path.iterdir()) == []
