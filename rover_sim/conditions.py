@@ -132,12 +132,16 @@ def _check(origin: str, col: str, values: np.ndarray, lines: Sequence[int], ok, 
 def read_conditions(path: str | os.PathLike) -> Conditions:
     """Read and validate a conditions CSV (module docstring); :class:`ConditionsError` if bad."""
     origin = os.fspath(path)
-    from .fileio import InputError, max_bytes, read_text
+    from .fileio import InputError, max_bytes, read_input
 
-    try:  # a regular file of bounded size, UTF-8 (the project's one bounded reader)
-        text = read_text(origin, "file", max_bytes("table"))
+    try:  # a regular file of bounded size (the project's one bounded reader); its bytes are hashed
+        raw = read_input(origin, "file", max_bytes("table"))
     except InputError as exc:
         raise ConditionsError(origin, "file", exc.problem) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConditionsError(origin, "file", f"not UTF-8 text (byte {exc.start})") from None
     rows = [r for r in csv.reader(io.StringIO(text))]
     lines = [i + 1 for i, r in enumerate(rows) if any(c.strip() for c in r)]
     rows = [r for r in rows if any(c.strip() for c in r)]
