@@ -89,14 +89,19 @@ def _jobs(text: str) -> int:
     return n
 
 
-def _finite_nonneg(text: str) -> float:
+def _number(text: str, ok, need: str) -> float:
+    """An option's number, or argparse's one-line error saying what it ``need``s."""
     try:
         x = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(x) and x >= 0.0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    if not (math.isfinite(x) and ok(x)):
+        raise argparse.ArgumentTypeError(f"must be {need}, got {text}")
     return x
+
+
+def _finite_nonneg(text: str) -> float:
+    return _number(text, lambda x: x >= 0.0, "a finite number >= 0")
 
 
 def _warn_implausible(scn, model) -> list[str]:
@@ -127,13 +132,7 @@ def _floats(text: str, option: str) -> list[float]:
 
 
 def _positive(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (x > 0.0 and math.isfinite(x)):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return x
+    return _number(text, lambda x: x > 0.0, "> 0")
 
 
 def _stderr_tty() -> bool:
@@ -258,16 +257,19 @@ def _warn(line: str) -> None:
     print(f"rover-sim: warning: {line}", file=sys.stderr)
 
 
+def _wheel_text(w) -> str:
+    """A wheel's size, side, spin sign and where its size came from (run and check)."""
+    return (f"r {w.radius:.4f} m  b {w.width:.4f} m  {w.side or '-':<6} "
+            f"{'+' if w.sign > 0 else '-'}spin forward  ({w.source})")
+
+
 def _rover_lines(r) -> list[str]:
     """The rover as the run sees it: wheels (name, r, b, side) and forward (the other joints:
     :func:`rover_sim.body_contact.joint_lines`)."""
     m = r.sim.model
     lines = [f"rover {os.path.basename(m.urdf)}: {m.total_mass:.2f} kg, {m.nw} wheels, forward "
-             f"{_vec_text(getattr(m, 'forward', (1.0, 0.0, 0.0)))} ({getattr(m, 'forward_how', '+x')})"]
-    for w in m.wheels:
-        lines.append(f"  wheel {w.name:<22} r {w.radius:.4f} m  b {w.width:.4f} m  "
-                     f"{getattr(w, 'side', '') or '-':<6} {'+' if getattr(w, 'sign', 1.0) > 0 else '-'}spin "
-                     f"forward  ({getattr(w, 'source', '')})")
+             f"{_vec_text(m.forward)} ({m.forward_how})"]
+    lines += [f"  wheel {w.name:<22} {_wheel_text(w)}" for w in m.wheels]
     return lines
 
 
@@ -625,13 +627,11 @@ def cmd_check(args) -> int:
     print(f"  name       {scn.name}" + (f" — {scn.description}" if scn.description else ""))
     print(f"  model      {m.urdf} ({'floating' if m.floating else 'fixed'} base, nq {m.nq}, "
           f"nv {m.nv}, mass {m.total_mass:.2f} kg, forward "
-          f"{_vec_text(getattr(m, 'forward', (1.0, 0.0, 0.0)))}: {getattr(m, 'forward_how', '')})")
-    for line in getattr(m, "warnings", ()):
+          f"{_vec_text(m.forward)}: {m.forward_how})")
+    for line in m.warnings:
         _warn(line)
     for w in m.wheels:
-        print(f"    wheel    {w.name:<22} joint {w.joint:<26} r {w.radius:.4f} m  b {w.width:.4f} m  "
-              f"{getattr(w, 'side', '') or '-':<6} {'+' if getattr(w, 'sign', 1.0) > 0 else '-'}spin "
-              f"forward  ({getattr(w, 'source', '')})")
+        print(f"    wheel    {w.name:<22} joint {w.joint:<26} {_wheel_text(w)}")
     from .body_contact import joint_lines
     for line in joint_lines(r.sim):
         print("  " + line)

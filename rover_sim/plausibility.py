@@ -145,7 +145,7 @@ class Plausibility:
         self._lo = np.array([x[2] for x in lim])
         self._hi = np.array([x[3] for x in lim])
         self._terrain = sim.terrain
-        for line in getattr(m, "warnings", ()):
+        for line in m.warnings:
             self._add("model", "", None, None, line)  # JSON null: not a time of the run
         for line in self.given:
             self._add("scenario", "", None, None, line)

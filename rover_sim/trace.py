@@ -103,10 +103,10 @@ def run_meta(scn, r, trace, warnings: list | None = None) -> dict[str, Any]:
             "dt": sim.h, "record_every": scn.record_every, "gravity": sim.gravity,
             "energy_J": trace.energy_J, "testbed": r.rig,
             "warnings": list(warnings or []),  # rover_sim.plausibility: {kind, subject, t, value, message}
-            "forward": [float(x) for x in getattr(m, "forward", (1.0, 0.0, 0.0))],
-            "wheel_signs": [float(getattr(w, "sign", 1.0)) for w in m.wheels],
-            "model_input": {"xacro_args": dict(getattr(scn.model, "xacro_args", {}) or {}),
-                            "packages": dict(getattr(scn.model, "packages", {}) or {})},
+            "forward": [float(x) for x in m.forward],
+            "wheel_signs": [float(w.sign) for w in m.wheels],
+            "model_input": {"xacro_args": dict(scn.model.xacro_args or {}),
+                            "packages": dict(scn.model.packages or {})},
             "body_names": list(getattr(trace, "body_names", [])),
             "joint_modes": dict(getattr(sim, "joint_modes", {}))}
 

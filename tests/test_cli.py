@@ -21,6 +21,7 @@ import pytest
 from contact_laws import available_laws
 from rover_sim.fileio import TMP_MARK
 from rover_sim.cli import main
+from tests.cli_helpers import run_cli, subprocess_env as _env
 from rover_sim.testbed import read_csv
 from rover_sim.trace import read_trace
 
@@ -32,16 +33,6 @@ LAWS = [name for name in available_laws() if name != "null"]  # 'null' is free f
 SHORT = ("--set", "sim.duration=0.1")
 
 
-def run_cli(capsys, *argv):
-    rc = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
 
 
 def _leftovers(d: pathlib.Path) -> list[str]:

@@ -23,6 +23,7 @@ import pytest
 
 from rover_sim import fileio
 from rover_sim.cli import main
+from tests.cli_helpers import run_cli as cli, subprocess_env as _env
 from rover_sim.trace import TraceError, read_trace
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -41,11 +42,6 @@ TOL = {
 
 
 # ---------------------------------------------------------------------------------- helpers
-def cli(capsys, *argv):
-    rc = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return rc, out, err
-
 
 def one_line(err: str) -> str:
     """The one stderr line of a failed command: no traceback, no second line."""
@@ -59,11 +55,6 @@ def leftovers(d: pathlib.Path) -> list[str]:
     """Temporary files of any write, old style (.tmp-) or ours."""
     return sorted(p.name for p in d.iterdir() if fileio.TMP_MARK in p.name or p.name.startswith(".tmp-"))
 
-
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
 
 
 @pytest.fixture
@@ -227,9 +218,8 @@ _SLOW_WRITE = textwrap.dedent("""
 """)
 
 
-def test_sigterm_during_the_write_leaves_no_temporary_file(tmp_path):
-    out = tmp_path / "t.npz"
-    out.write_bytes(OLD)
+def _run_until_its_temp_file_exists(out: pathlib.Path) -> subprocess.Popen:
+    """A ``run -o OUT`` whose write is slowed, returned once its temporary file exists."""
     p = subprocess.Popen([sys.executable, "-c", _SLOW_WRITE, "run", str(TESTBED), *SHORT,
                           "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=_env())
@@ -238,6 +228,13 @@ def test_sigterm_during_the_write_leaves_no_temporary_file(tmp_path):
     while not tmp.exists():
         assert p.poll() is None and time.monotonic() < deadline, p.communicate()
         time.sleep(0.05)
+    return p
+
+
+def test_sigterm_during_the_write_leaves_no_temporary_file(tmp_path):
+    out = tmp_path / "t.npz"
+    out.write_bytes(OLD)
+    p = _run_until_its_temp_file_exists(out)
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=TOL["signal_rc_wait_s"])
     assert p.returncode == 143, err
@@ -263,17 +260,10 @@ def test_kill_9_during_the_write_then_the_next_write_cleans_up(tmp_path, capsys)
     the old output; the next run to the same path removes it and writes the new trace."""
     out = tmp_path / "t.npz"
     out.write_bytes(OLD)
-    p = subprocess.Popen([sys.executable, "-c", _SLOW_WRITE, "run", str(TESTBED), *SHORT,
-                          "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=_env())
-    tmp = pathlib.Path(fileio.temp_name(out, p.pid))
-    deadline = time.monotonic() + TOL["signal_rc_wait_s"]
-    while not tmp.exists():
-        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
-        time.sleep(0.05)
+    p = _run_until_its_temp_file_exists(out)
     p.kill()
     p.communicate(timeout=TOL["signal_rc_wait_s"])
-    assert leftovers(tmp_path) == [tmp.name] and out.read_bytes() == OLD
+    assert leftovers(tmp_path) == [pathlib.Path(fileio.temp_name(out, p.pid)).name] and out.read_bytes() == OLD
     rc, _, err = cli(capsys, "run", TESTBED, *SHORT, "-o", out)
     assert rc == 0, err
     assert leftovers(tmp_path) == [] and read_trace(out)["time"].size > 0

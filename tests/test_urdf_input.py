@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from rover_sim.cli import main
+from tests.cli_helpers import run_cli, subprocess_env as _env
 from rover_sim.model import ModelError, load_rover
 from rover_sim.urdf_input import (UrdfInputError, check_inertia, find_package, read_urdf,
                                   resolve_uri)
@@ -69,16 +70,6 @@ duration = 0.02
     return p
 
 
-def run_cli(capsys, *argv):
-    rc = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
 
 
 # ----------------------------------------------------------------------------- packages
