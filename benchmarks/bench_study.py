@@ -11,6 +11,10 @@ run ``--duration`` s of simulated time.  Three engines, each on a fresh table:
 3. ``--scheduler``: a LocalCluster of two workers started here first, reached by its address
    (the path a user's existing cluster takes).
 
+Like ``rover-sim study``, the script starts the forkserver the local workers are forked from
+before it reads the study (:func:`rover_sim.study.prestart`: the imports and the base scenario's
+kernels load on the other core meanwhile) and waits until it is ready, so that no engine pays it.
+
 Printed per engine: the end-to-end wall time of :func:`rover_sim.study.execute` (cluster start,
 each worker's import of rover_sim and Numba cache load, every run, every table write) and runs
 per minute from it; the steady throughput, (n − 1) / (time of the last row − time of the first),
@@ -20,7 +24,9 @@ two workers has a core; below, or a longer per-run time, when other processes ta
 First, unless ``--ceiling 0``, the machine's own ceiling without Dask: N runs in one plain
 process alone, then two such processes at once; 2 × t_alone / t_pair is the most two workers
 can give over one here and now.  Targets (issue 19): ``--jobs 2`` ≥ 1.8 × ``--jobs 1``; the scheduler path within 20 % of the
-local one.  On a 2-core machine shared with other work the parallel figure is bounded by the
+local one.  By default the engines alternate, jobs 1 and jobs 2 three times, and the ratio of each
+``--jobs 2`` to the ``--jobs 1`` just before it is printed with their median (this VM's speed
+drifts by tens of per cent within minutes).  On a 2-core machine shared with other work the parallel figure is bounded by the
 cores the others leave: the load average is printed before and after.
 """
 from __future__ import annotations
@@ -56,6 +62,23 @@ seed = 1
 "soil.cohesion" = {{ dist = "lognormal", median = 1100.0, sigma = 0.6 }}
 """)
     return path
+
+
+def _noop() -> None:
+    pass
+
+
+def _forkserver_ready() -> float:
+    """Seconds until the forkserver has imported and warmed up (a no-op child forked from it):
+    so that no engine below pays what `rover-sim study` hides behind checking the study."""
+    import multiprocessing
+
+    t0 = time.perf_counter()
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        p = multiprocessing.get_context("forkserver").Process(target=_noop)
+        p.start()
+        p.join()
+    return time.perf_counter() - t0
 
 
 def measure(study, d: str, label: str, jobs: int, scheduler: str | None) -> dict:
@@ -110,7 +133,7 @@ def main() -> int:
     ap.add_argument("--ceiling", type=int, default=30, metavar="N",
                     help="also time N runs in one plain process alone and in two at once "
                          "(no Dask: what the machine allows; 0 = skip)")
-    ap.add_argument("--engines", default="jobs1,jobs2,scheduler2",
+    ap.add_argument("--engines", default="jobs1,jobs2,jobs1,jobs2,jobs1,jobs2,scheduler2",
                     help="comma-separated, in order (repeat one to see the machine's drift)")
     args = ap.parse_args()
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores; {versions()}")
@@ -120,7 +143,14 @@ def main() -> int:
           f"{int(round(args.duration / 1e-3))} steps)")
     res = []
     with tempfile.TemporaryDirectory() as d:
-        study = S.load_study(_study_file(d, args.runs, args.duration))
+        path = _study_file(d, args.runs, args.duration)
+        S.prestart(path)  # as `rover-sim study` does: the workers' forkserver warms up meanwhile
+        t0 = time.perf_counter()
+        study = S.load_study(path)
+        checked = time.perf_counter() - t0
+        ready = _forkserver_ready() + checked
+        print(f"reading and checking the study: {checked:.2f} s; the workers' forkserver ready "
+              f"{ready:.2f} s after it started (imports and the kernels' load, on the other core)")
         if args.ceiling:
             alone, pair = ceiling(study.file, args.ceiling)
             print(f"machine ceiling without Dask: {args.ceiling} runs in one process {alone:.2f} s "
@@ -148,6 +178,15 @@ def main() -> int:
         key_ = r["label"].split("#")[0]
         if key_ not in by or r["steady"] > by[key_]["steady"]:
             by[key_] = r
+    pairs = [(a, b) for a, b in zip(res, res[1:])
+             if a["label"].startswith("jobs1#") and b["label"].startswith("jobs2#")]
+    if pairs:
+        import statistics
+
+        for key, what in (("rpm", "end to end"), ("steady", "steady")):
+            xs = [b[key] / a[key] for a, b in pairs]
+            print(f"--jobs 2 / the --jobs 1 just before it ({what}), {len(xs)} pair(s): "
+                  f"median {statistics.median(xs):.2f}× ({', '.join(f'{x:.2f}' for x in xs)})")
     print("ratios from the best repeat of each engine:")
     if "jobs1" in by and "jobs2" in by:
         for key, what in (("rpm", "end to end"), ("steady", "steady")):

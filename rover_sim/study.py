@@ -66,8 +66,10 @@ returns a number (column: the function's name) or a mapping of column names to n
 
 Execution: Dask is the engine (`distributed`_: ``LocalCluster(n_workers=N,
 threads_per_worker=1, processes=True)`` for ``--jobs N``, ``Client(address)`` for
-``--scheduler``).  Workers are long-lived processes, so importing rover_sim and loading the Numba
-kernels is paid once per worker, not per run.  Each run is a fresh, deterministic simulation:
+``--scheduler``).  Workers are long-lived processes, so loading the Numba kernels is paid once
+per worker, not per run.  Local workers are forked from a ``multiprocessing`` forkserver that
+imported rover_sim once (:func:`prestart`, started before the study is checked, so the imports
+run on the other core meanwhile); where the platform has no forkserver they are spawned.  Each run is a fresh, deterministic simulation:
 the same study gives the same table on any of them, row for row (wall times aside).
 
 The table (CSV, and Parquet when pyarrow imports): one row per run in case order, columns
@@ -744,11 +746,84 @@ def read_table(path: str) -> list[dict[str, str]]:
 
 
 # ------------------------------------------------------------------------------- execution
+# what a run imports: the forkserver imports these once, and every worker forked from it has
+# them; the last one also loads the base scenario's kernels there (WARM_ENV)
+_WORKER_MODULES = ("distributed", "rover_sim.run", "rover_sim.cli", "rover_sim.scenario",
+                   "rover_sim.testbed", "rover_sim.study", "rover_sim._study_preload")
+WARM_ENV = "ROVER_SIM_STUDY_WARM"   # JSON {scenario, set}, for the forkserver only
+
+
+def warm(spec: Mapping[str, Any]) -> float:
+    """Build the scenario ``spec`` names and take one discarded step: Numba loads (or compiles)
+    the kernels of its law here, once, and every worker forked from this process has them.
+    Never raises (the study's own checks report a bad scenario); returns the seconds spent."""
+    from .cli import _warm_up
+    from .scenario import build, load_scenario
+
+    t0 = time.perf_counter()
+    try:
+        r = build(load_scenario(spec["scenario"], list(spec.get("set", []))))
+        _warm_up(r.sim, r.q0, r.v0)
+    except Exception:  # noqa: BLE001 - a warm-up only; the workers load what they need
+        pass
+    return time.perf_counter() - t0
+
+
+def _warm_spec(study_file: str) -> dict | None:
+    """The base scenario of ``study_file`` (unchecked: a quick read for the warm-up)."""
+    try:
+        with open(study_file, "rb") as fh:
+            st = tomllib.load(fh)["study"]
+        scn = os.path.join(os.path.dirname(os.path.abspath(study_file)), st["scenario"])
+        sets = st.get("set", [])
+        if os.path.isfile(scn) and isinstance(sets, list) and all(isinstance(x, str) for x in sets):
+            return {"scenario": scn, "set": sets}
+    except Exception:  # noqa: BLE001 - load_study reports what is wrong with the file
+        pass
+    return None
+
+
+def _start_method() -> str:
+    """How LocalCluster starts its workers: ``forkserver`` where the platform has it (a clean,
+    single-threaded server that imported rover_sim once forks each worker: no worker pays the
+    imports, and no worker is forked from this multi-threaded process, the deadlock Dask's
+    default ``spawn`` avoids), else ``spawn``."""
+    import multiprocessing
+
+    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+
+
+def prestart(study_file: str | None = None) -> None:
+    """Start the forkserver of the local workers now: it imports :data:`_WORKER_MODULES` and,
+    given ``study_file``, loads its base scenario's kernels (:func:`warm`), on the other core
+    while this process reads and checks the study.  Idempotent (the server of a process starts
+    once, with the first study's warm-up); a no-op where the platform has no forkserver.  The
+    first LocalCluster would start it anyway, later."""
+    if _start_method() != "forkserver":
+        return
+    import json
+    import multiprocessing
+    import multiprocessing.forkserver
+
+    import distributed  # noqa: F401 - its config defaults before any dask.config.set
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(list(_WORKER_MODULES))
+    spec = _warm_spec(study_file) if study_file else None
+    if spec is not None:   # the server takes this process's environment when it starts
+        os.environ[WARM_ENV] = json.dumps(spec)
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        os.environ.pop(WARM_ENV, None)
+
+
 def _client(jobs: int, scheduler: str | None):
     """A Dask client: of the cluster at ``scheduler``, or of a LocalCluster of ``jobs``
     single-threaded worker processes (and that cluster, to close)."""
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -757,8 +832,18 @@ def _client(jobs: int, scheduler: str | None):
         except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, a bad address ...
             raise InputError(scheduler, "--scheduler", f"cannot connect to the Dask scheduler "
                              f"({_one_line(exc)})") from None
-    cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=":0", silence_logs=logging.ERROR)
+    prestart()
+    # Dask's diagnostics cost the runs' cores: the worker's statistical profiler samples every
+    # thread's stack each 10 ms (taking the GIL from the run), and this process (scheduler and
+    # nannies) polled memory every 0.1 s and the system every 0.5 s; once a second still stops a
+    # runaway worker (measured: this process's CPU 11-16 % of a core during --jobs 2, 7-13 % with)
+    with dask.config.set({"distributed.worker.multiprocessing-method": _start_method(),
+                          "distributed.worker.profile.enabled": False,
+                          "distributed.admin.system-monitor.gil.enabled": False,
+                          "distributed.worker.memory.monitor-interval": "1s",
+                          "distributed.admin.system-monitor.interval": "2s"}):
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=":0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
@@ -1018,6 +1103,8 @@ def command(args, tty: bool) -> int:
 
     if args.scheduler and args.jobs is not None:
         raise CliError("--scheduler: give either --jobs (local processes) or --scheduler, not both")
+    if not args.scheduler:
+        prestart(args.study)   # the workers' imports and kernels, on the other core, meanwhile
     study = load_study(args.study)
     out = outputs(study, args.output)
     _check_outputs((out.csv, "-o"), (out.parquet, "-o (Parquet beside the CSV)"),

@@ -95,6 +95,34 @@ def test_grid_same_table_on_jobs_and_dask_cluster(tmp_path, capsys, dask_cluster
         assert t.num_rows == 6 and t.column("case").to_pylist() == list(range(6))
 
 
+_FORKSERVER_PROBE = """
+import sys
+from rover_sim import study as S
+S.prestart(sys.argv[1])
+client, cluster = S._client(2, None)
+def probe():
+    import os
+    from rover_sim import step
+    return os.getppid(), len(step.step_bekker.signatures)
+print(*client.run(probe).values())
+client.close(); cluster.close()
+"""
+
+
+@pytest.mark.skipif("forkserver" not in __import__("multiprocessing").get_all_start_methods(),
+                    reason="the platform has no forkserver (workers are spawned)")
+def test_local_workers_fork_from_a_warmed_server(tmp_path):
+    """`--jobs` workers are forked from one server (the same parent, not this process) that has
+    already loaded the base scenario's compiled step (bekker here): no run has happened yet, and
+    each worker already holds the kernel's compiled signature."""
+    r = subprocess.run([sys.executable, "-c", _FORKSERVER_PROBE, str(STUDIES / "grid_2x3.toml")],
+                       capture_output=True, text=True, timeout=300, env=subprocess_env())
+    assert r.returncode == 0, r.stderr
+    (ppid_a, n_a), (ppid_b, n_b) = [tuple(int(x) for x in part.strip(" ()").split(","))
+                                    for part in r.stdout.strip().split(") (")]
+    assert ppid_a == ppid_b and n_a >= 1 and n_b >= 1, r.stdout
+
+
 def test_failing_variation_is_a_row_with_its_message(tmp_path, capsys):
     out_csv = tmp_path / "failing.csv"
     rc, out, err = run_cli(capsys, "study", STUDIES / "failing.toml", "-o", out_csv)
