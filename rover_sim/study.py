@@ -435,7 +435,7 @@ def _blame(exc: Exception, pairs, where: str, i: int) -> str:
 
 
 # modules that cannot change a run's numbers: editing them keeps a study's rows
-_NOT_PHYSICS = ("cli.py", "study.py", "plotting.py", "playback.py", "testing.py", "fit.py",
+_NOT_PHYSICS = ("cli.py", "study.py", "_study_preload.py", "plotting.py", "playback.py", "testing.py", "fit.py",
                 "conditions.py")
 _CODE: list[str] = []
 
