@@ -435,8 +435,8 @@ def _blame(exc: Exception, pairs, where: str, i: int) -> str:
 
 
 # modules that cannot change a run's numbers: editing them keeps a study's rows
-_NOT_PHYSICS = ("cli.py", "study.py", "_study_preload.py", "plotting.py", "playback.py", "testing.py", "fit.py",
-                "conditions.py")
+_NOT_PHYSICS = ("cli.py", "study.py", "_study_preload.py", "plotting.py", "playback.py",
+                "testing.py", "fit.py", "conditions.py")
 _CODE: list[str] = []
 
 
