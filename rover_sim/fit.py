@@ -293,7 +293,9 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
     n_rows = int(np.count_nonzero(used))
     sig = sigmas(cond, weights, scales)
     m_res = sum(int(np.count_nonzero(np.isfinite(cond.measured[q]))) for q in qs)
-    if n_rows < p or m_res <= p:
+    # a least-squares fit needs more measured values than parameters (each row's quantities
+    # are separate observations: three quantities of three rows fix up to eight parameters)
+    if m_res <= p:
         raise FitError(cond.file, "rows", f"{n_rows} rows with measured values ({m_res} values) "
                                           f"for {p} parameters: too few to fit")
     x0 = {}

@@ -95,6 +95,17 @@ def test_noise_free_data_give_the_truth_back(tmp_path):
         assert res.values[s.name] == pytest.approx(s.from_soil(TRUTH), rel=TOL["noise_free_rel"])
 
 
+def test_fewer_rows_than_parameters_fit_when_values_are_enough(tmp_path):
+    """Each row's quantities are separate observations: three rows measuring DP, sinkage and
+    torque (nine values) fix four parameters; noise-free data give the truth back."""
+    cond = read_conditions(_conditions(tmp_path, 0.0, n_slip=3, loads=(45.0,)))
+    assert len(cond) == 3
+    specs = F.parse_params("k_phi,phi,K,n", START)
+    res = F.fit(cond, _start("k_phi,phi,K,n"), specs, weights="std", starts=3)
+    for s in specs:
+        assert res.values[s.name] == pytest.approx(s.from_soil(TRUTH), rel=TOL["noise_free_rel"])
+
+
 def test_uncertainty_scales_with_the_noise(tmp_path):
     """σ is scaled by the residual variance, not taken from the weights: the same draw of noise
     at 4× the amplitude, the σ columns unchanged, must report ≈ 4× the σ (3×–5×: the fit is

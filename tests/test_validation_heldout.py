@@ -113,7 +113,7 @@ def test_cmu_beta0_predicts_yawed_rows(results, key):
 
 
 @pytest.mark.slow
-@UNMET    # DP 10.8 % of W, sinkage 5.0 mm, torque 1.26 N·m
+@UNMET    # DP 9.6 % of W (sinkage 2.6 mm and torque 0.14 N·m met)
 def test_ding_smooth_low_slip_predicts_high_slip(results):
     fin = _ds(results, "ding2011_smooth")["final"]
     h = fin["held"]

@@ -141,8 +141,8 @@ def _options(features) -> dict[str, Any]:
 def _fit_names(base, features, train: Conditions, drop=()) -> tuple[list[str], list[str]]:
     """The parameters to fit and notes on those held at their start value: a feature parameter
     the training rows cannot inform (n1 without driving rows, n2 without skid rows, n_β without
-    yawed rows), and base parameters dropped in ``drop`` order to keep no more parameters than
-    training rows (``rover-sim fit`` refuses fewer rows than parameters)."""
+    yawed rows), and base parameters dropped in ``drop`` order to keep fewer parameters than
+    measured training values (``rover-sim fit`` refuses a fit without)."""
     names, notes = list(base), []
     why = {"n1": (lambda: np.any(train.slip > 0.05), "no driving rows"),
            "n2": (lambda: np.any(train.slip < -0.05), "no skid rows"),
@@ -153,12 +153,14 @@ def _fit_names(base, features, train: Conditions, drop=()) -> tuple[list[str], l
                 notes.append(f"{p} held at its start value ({why[p][1]} to learn it from)")
                 continue
             names.append(p)
+    n_values = sum(int(np.count_nonzero(np.isfinite(train.measured[q]))) for q in train.quantities)
     for p in drop:
-        if len(names) <= len(train):
+        if len(names) < n_values:
             break
         if p in names:
             names.remove(p)
-            notes.append(f"{p} held at the published value (no more parameters than training rows)")
+            notes.append(f"{p} held at the published value (no fewer parameters than "
+                         "measured training values)")
     return names, notes
 
 
