@@ -24,9 +24,10 @@ two workers has a core; below, or a longer per-run time, when other processes ta
 First, unless ``--ceiling 0``, the machine's own ceiling without Dask: N runs in one plain
 process alone, then two such processes at once; 2 × t_alone / t_pair is the most two workers
 can give over one here and now.  Targets (issue 19): ``--jobs 2`` ≥ 1.8 × ``--jobs 1``; the scheduler path within 20 % of the
-local one.  By default the engines alternate, jobs 1 and jobs 2 three times, and the ratio of each
-``--jobs 2`` to the ``--jobs 1`` just before it is printed with their median (this VM's speed
-drifts by tens of per cent within minutes).  On a 2-core machine shared with other work the parallel figure is bounded by the
+local one.  By default the engines take turns, jobs 1, jobs 2, scheduler, three times, and the
+ratios of each ``--jobs 2`` to the ``--jobs 1`` just before it, and of each scheduler run to the
+``--jobs 2`` just before it, are printed with their medians (this VM's speed drifts by tens of
+per cent within minutes).  On a 2-core machine shared with other work the parallel figure is bounded by the
 cores the others leave: the load average is printed before and after.
 """
 from __future__ import annotations
@@ -133,7 +134,7 @@ def main() -> int:
     ap.add_argument("--ceiling", type=int, default=30, metavar="N",
                     help="also time N runs in one plain process alone and in two at once "
                          "(no Dask: what the machine allows; 0 = skip)")
-    ap.add_argument("--engines", default="jobs1,jobs2,jobs1,jobs2,jobs1,jobs2,scheduler2",
+    ap.add_argument("--engines", default=",".join(["jobs1,jobs2,scheduler2"] * 3),
                     help="comma-separated, in order (repeat one to see the machine's drift)")
     args = ap.parse_args()
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores; {versions()}")
@@ -178,15 +179,16 @@ def main() -> int:
         key_ = r["label"].split("#")[0]
         if key_ not in by or r["steady"] > by[key_]["steady"]:
             by[key_] = r
-    pairs = [(a, b) for a, b in zip(res, res[1:])
-             if a["label"].startswith("jobs1#") and b["label"].startswith("jobs2#")]
-    if pairs:
-        import statistics
+    import statistics
 
-        for key, what in (("rpm", "end to end"), ("steady", "steady")):
+    for num, den, target in (("jobs2", "jobs1", "target >= 1.8×"),
+                             ("scheduler2", "jobs2", "target within 20 %")):
+        pairs = [(a, b) for a, b in zip(res, res[1:])
+                 if a["label"].startswith(den + "#") and b["label"].startswith(num + "#")]
+        for key, what in (("rpm", "end to end"), ("steady", "steady")) if pairs else ():
             xs = [b[key] / a[key] for a, b in pairs]
-            print(f"--jobs 2 / the --jobs 1 just before it ({what}), {len(xs)} pair(s): "
-                  f"median {statistics.median(xs):.2f}× ({', '.join(f'{x:.2f}' for x in xs)})")
+            print(f"{num} / the {den} just before it ({what}), {len(xs)} pair(s): median "
+                  f"{statistics.median(xs):.2f} ({', '.join(f'{x:.2f}' for x in xs)}; {target})")
     print("ratios from the best repeat of each engine:")
     if "jobs1" in by and "jobs2" in by:
         for key, what in (("rpm", "end to end"), ("steady", "steady")):
