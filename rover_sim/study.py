@@ -836,7 +836,7 @@ def _client(jobs: int, scheduler: str | None):
     # Dask's diagnostics cost the runs' cores: the worker's statistical profiler samples every
     # thread's stack each 10 ms (taking the GIL from the run), and this process (scheduler and
     # nannies) polled memory every 0.1 s and the system every 0.5 s; once a second still stops a
-    # runaway worker (measured: this process's CPU 11-16 % of a core during --jobs 2, 7-13 % with)
+    # runaway worker (measured: this process took 13-16 % of a core during --jobs 2, 10-13 % with)
     with dask.config.set({"distributed.worker.multiprocessing-method": _start_method(),
                           "distributed.worker.profile.enabled": False,
                           "distributed.admin.system-monitor.gil.enabled": False,
