@@ -66,11 +66,12 @@ returns a number (column: the function's name) or a mapping of column names to n
 
 Execution: Dask is the engine (`distributed`_: ``LocalCluster(n_workers=N,
 threads_per_worker=1, processes=True)`` for ``--jobs N``, ``Client(address)`` for
-``--scheduler``).  Workers are long-lived processes, so loading the Numba kernels is paid once
-per worker, not per run.  Local workers are forked from a ``multiprocessing`` forkserver that
-imported rover_sim once (:func:`prestart`, started before the study is checked, so the imports
-run on the other core meanwhile); where the platform has no forkserver they are spawned.  Each run is a fresh, deterministic simulation:
-the same study gives the same table on any of them, row for row (wall times aside).
+``--scheduler``).  Workers are long-lived processes: their start-up is paid once, not per run.
+Local workers are forked from a ``multiprocessing`` forkserver that imported rover_sim and
+loaded the base scenario's kernels once (:func:`prestart`, started before the study is checked,
+so that this runs on the other core meanwhile); where the platform has no forkserver they are
+spawned.  Each run is a fresh, deterministic simulation: the same study gives the same table on
+any of them, row for row (wall times aside).
 
 The table (CSV, and Parquet when pyarrow imports): one row per run in case order, columns
 ``case, <varied keys>, status, <metrics>, <user metrics>, message, wall_s, [trace], hash``.
