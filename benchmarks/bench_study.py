@@ -13,7 +13,9 @@ run ``--duration`` s of simulated time.  Three engines, each on a fresh table:
 
 Like ``rover-sim study``, the script starts the forkserver the local workers are forked from
 before it reads the study (:func:`rover_sim.study.prestart`: the imports and the base scenario's
-kernels load on the other core meanwhile) and waits until it is ready, so that no engine pays it.
+kernels load on the other core meanwhile) and waits until it is ready, so that no engine pays it;
+for ``--scheduler`` it asks the cluster's workers to load them (:func:`rover_sim.study.prewarm`)
+and then checks the study again, as the command does.
 
 Printed per engine: the end-to-end wall time of :func:`rover_sim.study.execute` (cluster start,
 each worker's import of rover_sim and Numba cache load, every run, every table write) and runs
@@ -165,6 +167,10 @@ def main() -> int:
                 with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=":0",
                                   silence_logs=logging.ERROR) as cluster:
+                    # as `rover-sim study --scheduler` does: the workers load the kernels
+                    # while the study is checked (untimed here, as for the local engines)
+                    S.prewarm(cluster.scheduler_address, path)
+                    study = S.load_study(path)
                     res.append(measure(study, d, tag, 2, cluster.scheduler_address))
             else:
                 res.append(measure(study, d, tag, int(label[len("jobs"):]), None))

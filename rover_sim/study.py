@@ -70,8 +70,10 @@ threads_per_worker=1, processes=True)`` for ``--jobs N``, ``Client(address)`` fo
 Local workers are forked from a ``multiprocessing`` forkserver that imported rover_sim and
 loaded the base scenario's kernels once (:func:`prestart`, started before the study is checked,
 so that this runs on the other core meanwhile); where the platform has no forkserver they are
-spawned.  Each run is a fresh, deterministic simulation: the same study gives the same table on
-any of them, row for row (wall times aside).
+spawned.  The workers of a ``--scheduler`` cluster are asked to load the same kernels
+(:func:`prewarm`, in the background) while the study is checked.  Each run is a fresh,
+deterministic simulation: the same study gives the same table on any of them, row for row (wall
+times aside).
 
 The table (CSV, and Parquet when pyarrow imports): one row per run in case order, columns
 ``case, <varied keys>, status, <metrics>, <user metrics>, message, wall_s, [trace], hash``.
@@ -98,6 +100,7 @@ import math
 import os
 import re
 import sys
+import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -819,6 +822,37 @@ def prestart(study_file: str | None = None) -> None:
         os.environ.pop(WARM_ENV, None)
 
 
+async def _warm_async(spec: Mapping[str, Any]) -> None:
+    """:func:`warm` on a worker's own thread pool (Dask runs ``client.run(..., wait=False)``
+    only for coroutines; its event loop keeps answering meanwhile)."""
+    import asyncio
+
+    await asyncio.to_thread(warm, spec)
+
+
+def prewarm(scheduler: str, study_file: str) -> threading.Thread | None:
+    """Ask the workers of the cluster at ``scheduler`` to load the base scenario's kernels
+    (:func:`warm`) while this process checks the study: in a background thread that never
+    raises (a scheduler that cannot be reached is reported by :func:`execute`).  Returns the
+    thread (tests join it), or None without a readable base scenario."""
+    spec = _warm_spec(study_file)
+    if spec is None:
+        return None
+
+    def ask() -> None:
+        try:
+            from distributed import Client
+
+            with Client(scheduler, timeout="10s") as c:
+                c.run(_warm_async, spec, wait=False)
+        except Exception:  # noqa: BLE001 - a warm-up only
+            pass
+
+    th = threading.Thread(target=ask, name="rover-sim-prewarm", daemon=True)
+    th.start()
+    return th
+
+
 def _client(jobs: int, scheduler: str | None):
     """A Dask client: of the cluster at ``scheduler``, or of a LocalCluster of ``jobs``
     single-threaded worker processes (and that cluster, to close)."""
@@ -1104,7 +1138,9 @@ def command(args, tty: bool) -> int:
 
     if args.scheduler and args.jobs is not None:
         raise CliError("--scheduler: give either --jobs (local processes) or --scheduler, not both")
-    if not args.scheduler:
+    if args.scheduler:
+        prewarm(args.scheduler, args.study)   # the cluster's workers load the kernels meanwhile
+    else:
         prestart(args.study)   # the workers' imports and kernels, on the other core, meanwhile
     study = load_study(args.study)
     out = outputs(study, args.output)

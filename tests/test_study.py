@@ -123,6 +123,31 @@ def test_local_workers_fork_from_a_warmed_server(tmp_path):
     assert ppid_a == ppid_b and n_a >= 1 and n_b >= 1, r.stdout
 
 
+def _bekker_signatures():
+    from rover_sim import step
+    return len(step.step_bekker.signatures)
+
+
+def test_scheduler_workers_are_warmed_while_the_study_is_checked(dask_cluster):
+    """`--scheduler`: before the runs, the cluster's workers are asked (in the background) to
+    load the base scenario's compiled step; each holds it soon after, with no run submitted."""
+    from distributed import Client
+
+    from rover_sim.study import prewarm
+
+    with Client(dask_cluster.scheduler_address) as c:
+        c.restart()                       # fresh worker processes: nothing loaded yet
+        assert set(c.run(_bekker_signatures).values()) == {0}
+        prewarm(dask_cluster.scheduler_address, str(STUDIES / "grid_2x3.toml")).join()
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline:
+            got = c.run(_bekker_signatures)
+            if all(n >= 1 for n in got.values()):
+                break
+            time.sleep(0.25)
+        assert all(n >= 1 for n in got.values()), got
+
+
 def test_failing_variation_is_a_row_with_its_message(tmp_path, capsys):
     out_csv = tmp_path / "failing.csv"
     rc, out, err = run_cli(capsys, "study", STUDIES / "failing.toml", "-o", out_csv)
