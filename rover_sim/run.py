@@ -105,8 +105,10 @@ class TraceRecorder:
     applied wrench: the soil torque about the axle the motor has to supply.  Ends the run at its
     last record (t = duration)."""
 
-    def __init__(self, record_every: int | None = None, n_records: int | None = None):
+    def __init__(self, record_every: int | None = None, n_records: int | None = None,
+                 law_extras: bool | None = None):
         self.every, self.n_rec = record_every, n_records
+        self.law_extras = law_extras   # None: the scenario's [record] law_extras
         self.trace: Trace | None = None
 
     def start(self, r: Run, data: SimData) -> None:
@@ -137,6 +139,9 @@ class TraceRecorder:
             m = min(self._td.terrain.snapshots, n)
             self._snap = {int(round(x)) for x in np.linspace(0, n - 1, m)} if m > 1 else {n - 1}
         self._floating, self._h = sim.model.floating, sim.h
+        if self.law_extras is None:
+            self.law_extras = bool(getattr(getattr(r.scenario, "record", None), "law_extras", False))
+        self._law_keys = None          # the law's extras, known at the first sample
         self.trace = Trace(self.ch, [w.name for w in sim.model.wheels], list(sim.row_names), 0.0,
                            list(sim.extras.body_names))
 
@@ -160,6 +165,8 @@ class TraceRecorder:
             ch["row_force"][i] = data.mu / self._h
             if self._ex is not None:
                 ch["body_in_contact"][i], ch["body_force"][i] = self._ex.body_state(data.xw)
+            if self.law_extras:
+                self._record_law_extras(r.sim, data, i)
             if i in self._snap:
                 self._td.snapshot(data.t)
             self.i += 1
@@ -168,6 +175,19 @@ class TraceRecorder:
         self.energy += self._h * max(data.power, 0.0)
         self.trace.energy_J = self.energy
         return False
+
+    def _record_law_extras(self, sim: Simulator, data: SimData, i: int) -> None:
+        """``law_<name>`` (N, nw): the law's per-wheel diagnostics (``LawOutput.extras``) of the
+        step just taken, from its Python ``evaluate`` on the inputs the step's kernel had (the
+        compiled step does not compute them)."""
+        problem, state = law_inputs(sim, data)
+        extras = sim.law.evaluate(problem, state).extras
+        if self._law_keys is None:
+            self._law_keys = [k for k, v in extras.items() if np.shape(v) == (sim.nw,)]
+            for k in self._law_keys:
+                self.ch["law_" + k] = np.zeros((self.n_rec, sim.nw))
+        for k in self._law_keys:
+            self.ch["law_" + k][i] = extras[k]
 
     def result(self) -> Trace:
         """The trace of the records made (all of them when the run ended normally)."""
@@ -315,19 +335,23 @@ class LawRecorder:
         k = data.k - 1
         if k % self.every or data.t_prev < self.t_from - 1e-12:
             return False
-        from .testing import FrozenDynamics
-
-        sim = r.sim
-        dyn = None
-        if sim.law.needs_dynamics:
-            d = sim.dynamics(data)
-            dyn = FrozenDynamics(d.delassus().copy(), d.u_free().copy())
-        cs = data.contact.copy()
-        problem = sim.problem(cs, data.t_prev, dyn)
-        problem = dataclasses.replace(problem, r=np.array(problem.r), b=np.array(problem.b))
-        self.records.append((problem, sim.law_state(data.state_prev), data.u_next.copy(),
-                             data.lam_out.copy()))
+        problem, state = law_inputs(r.sim, data)
+        self.records.append((problem, state, data.u_next.copy(), data.lam_out.copy()))
         return False
+
+
+def law_inputs(sim: Simulator, data: SimData):
+    """``(problem, state)`` the law saw in the step ``data`` just took (copies, the dynamics
+    operator frozen as :class:`rover_sim.testing.FrozenDynamics` for a law that needs one)."""
+    from .testing import FrozenDynamics
+
+    dyn = None
+    if sim.law.needs_dynamics:
+        d = sim.dynamics(data)
+        dyn = FrozenDynamics(d.delassus().copy(), d.u_free().copy())
+    problem = sim.problem(data.contact.copy(), data.t_prev, dyn)
+    problem = dataclasses.replace(problem, r=np.array(problem.r), b=np.array(problem.b))
+    return problem, sim.law_state(data.state_prev)
 
 
 def simulate(sim: Simulator, q0: np.ndarray, v0: np.ndarray, duration: float,

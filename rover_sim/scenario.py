@@ -344,6 +344,9 @@ class RecordSpec:
     terrain_spacing: float = key(0.05, "grid spacing of the terrain sample", "m", lo=0.0, lo_open=True)
     max_bytes: float = key(1e9, "largest trace a run may hold in memory (the run refuses above "
                            "it, naming the record.every that fits)", "bytes", lo=0.0, lo_open=True)
+    law_extras: bool = key(False, "also record the law's per-wheel diagnostics (bekker, "
+                           "elastoplastic: theta_f, theta_m, ...) as law_<name> channels, from "
+                           "the law's Python evaluate at every sample (slower)", kind=bool)
 
 
 @dataclass(frozen=True)

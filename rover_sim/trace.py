@@ -15,6 +15,12 @@ the terrain.  ``body_names`` (nb,): the links with rigid body contact (rover_sim
 ``body_in_contact`` (N, nb) bool: which of them touch the ground over each sample's step,
 ``body_force`` (N, nb, 3) [N, world]: the total contact force on each.
 
+The law's diagnostics (present only with ``[record] law_extras = true``): ``law_<name>``
+(N, nw) for every per-wheel entry of the law's ``LawOutput.extras`` (``bekker``: ``theta_f``,
+``theta_m`` [rad], ``standstill_factor``, ``damping_coefficient`` [N·s/m], ``sinkage_predicted``
+[m]; ``elastoplastic``: ``theta_f``, ``theta_m``, ``sigma_max``, ``stiffness_z`` …), of the step
+from each sample, from the law's Python ``evaluate`` on the inputs the step had.
+
 Deformable terrain (issue 18; present only for runs with ``[terrain] deformable = true``):
 ``terrain_cell_m`` 0-d [m], the cell size Δ (cell (i, j) is centred at x = iΔ, y = jΔ);
 ``terrain_ij`` (K, 2) int, the touched cells sorted by (i, j); ``terrain_dh`` (K,) [m], the final
@@ -263,6 +269,14 @@ def validate(arrays: Mapping[str, np.ndarray], path: str = "<trace>") -> dict[st
         if k in a and a[k].size > 1 and not np.all(np.diff(a[k].astype(float)) > 0.0):
             raise TraceError(f"{path}: {k}: must be strictly increasing")
     _check_deformed(a, path)
+    for k in a:   # the law's diagnostics ([record] law_extras): real, finite, (N, nw)
+        if k.startswith("law_"):
+            if a[k].dtype.kind not in "fiu":
+                raise TraceError(f"{path}: {k}: must hold real numbers, got dtype {a[k].dtype}")
+            if a[k].shape != (N, nw):
+                raise TraceError(f"{path}: {k}: shape {a[k].shape}, expected ({N}, {nw})")
+            if not np.all(np.isfinite(a[k])):
+                raise TraceError(f"{path}: {k}: holds NaN or infinite values")
     return meta
 
 
