@@ -256,18 +256,6 @@ def _diverged(scn, exc) -> Exception:
     return ScenarioError(scn.file, "sim", f"{exc}; try a smaller sim.dt or other contact.params")
 
 
-def _warm_up(sim, q0, v0) -> float:
-    """Seconds of one step, discarded: the first step of a process compiles the Numba kernels (or
-    loads them from Numba's cache), which is not simulation time.  It runs on a data of its own:
-    the run that follows is unchanged."""
-    t0 = time.perf_counter()
-    try:
-        sim.step(sim.create_data(), q0, v0, 0.0, None)
-    except Exception:  # noqa: BLE001 - the run itself reports whatever this step would raise
-        pass
-    return time.perf_counter() - t0
-
-
 def _warn(line: str) -> None:
     print(f"rover-sim: warning: {line}", file=sys.stderr)
 
@@ -314,7 +302,7 @@ def _check_trace_size(scn, r) -> None:
 
 def cmd_run(args) -> int:
     from .plausibility import Plausibility
-    from .run import Progress, RunStats, TraceRecorder, run
+    from .run import Progress, RunStats, TraceRecorder, run, warm_up
     from .testbed import force_limit
     from .scenario import build, load_scenario
     from .simulator import SimulationDiverged
@@ -335,7 +323,7 @@ def cmd_run(args) -> int:
     from .body_contact import joint_lines
     for line in joint_lines(sim):        # how each movable non-wheel joint is treated
         print(line, flush=True)
-    warm = _warm_up(sim, q0, r.v0)
+    warm = warm_up(sim, q0, r.v0)
     cb, close = _progress(scn.n_steps + 1)
     stats = RunStats(force_limit(sim))
     rec = TraceRecorder() if out else None  # --no-trace holds no trace: the summary streams

@@ -212,22 +212,6 @@ class WheelContact:
         """True when the wheel placements come from q (the compiled chain of :mod:`rover_sim._fk`)."""
         return self._chain is not None
 
-    def surface_under(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Terrain normal (nw, 3) and height (nw,) under each wheel centre at q (terrains that are
-        not a plane: asked in Python before the kernel)."""
-        M = self._chain.all_placements(q)[self._slot]
-        W_p_O = M[:, :3, 3] + (M[:, :3, :3] @ self._J_p_O[:, :, None])[:, :, 0]
-        x, y = W_p_O[:, 0], W_p_O[:, 1]
-        return (np.ascontiguousarray(self.terrain.normal(x, y), dtype=float),
-                np.ascontiguousarray(self.terrain.height(x, y), dtype=float))
-
-    def centres_axles(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Wheel centres W_p_O (nw, 3) and spin axes (nw, 3), world, at q."""
-        M = self._chain.all_placements(q)[self._slot]
-        R = M[:, :3, :3]
-        return (np.ascontiguousarray(M[:, :3, 3] + (R @ self._J_p_O[:, :, None])[:, :, 0]),
-                np.ascontiguousarray((R @ self._J_axis[:, :, None])[:, :, 0]))
-
     def compute(self, data: RoverData, v: np.ndarray, q: np.ndarray | None = None,
                 out: ContactData | None = None) -> ContactState:
         """The contact quantities at the (q, v) of the last ``data.compute(q, v)``.

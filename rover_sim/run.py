@@ -22,6 +22,7 @@ needs the step that starts there: its forces).
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -180,7 +181,7 @@ class TraceRecorder:
         """``law_<name>`` (N, nw): the law's per-wheel diagnostics (``LawOutput.extras``) of the
         step just taken, from its Python ``evaluate`` on the inputs the step's kernel had (the
         compiled step does not compute them)."""
-        problem, state = law_inputs(sim, data)
+        problem, state = law_inputs(sim, data, copy=False)
         extras = sim.law.evaluate(problem, state).extras
         if self._law_keys is None:
             self._law_keys = [k for k, v in extras.items() if np.shape(v) == (sim.nw,)]
@@ -340,17 +341,32 @@ class LawRecorder:
         return False
 
 
-def law_inputs(sim: Simulator, data: SimData):
-    """``(problem, state)`` the law saw in the step ``data`` just took (copies, the dynamics
-    operator frozen as :class:`rover_sim.testing.FrozenDynamics` for a law that needs one)."""
+def warm_up(sim: Simulator, q0: np.ndarray, v0: np.ndarray) -> float:
+    """Seconds of one step, discarded: the first step of a process compiles the Numba kernels (or
+    loads them from Numba's cache), which is not simulation time.  It runs on a data of its own:
+    the run that follows is unchanged."""
+    t0 = time.perf_counter()
+    try:
+        sim.step(sim.create_data(), q0, v0, 0.0, None)
+    except Exception:  # noqa: BLE001 - the run itself reports whatever this step would raise
+        pass
+    return time.perf_counter() - t0
+
+
+def law_inputs(sim: Simulator, data: SimData, copy: bool = True):
+    """``(problem, state)`` the law saw in the step ``data`` just took (the dynamics operator
+    frozen as :class:`rover_sim.testing.FrozenDynamics` for a law that needs one).  ``copy``:
+    arrays of their own, to keep (``LawRecorder``); False: views of ``data``, valid until the
+    next step (a recorder that evaluates the law at once)."""
     from .testing import FrozenDynamics
 
     dyn = None
     if sim.law.needs_dynamics:
         d = sim.dynamics(data)
         dyn = FrozenDynamics(d.delassus().copy(), d.u_free().copy())
-    problem = sim.problem(data.contact.copy(), data.t_prev, dyn)
-    problem = dataclasses.replace(problem, r=np.array(problem.r), b=np.array(problem.b))
+    problem = sim.problem(data.contact.copy() if copy else data.contact, data.t_prev, dyn)
+    if copy:
+        problem = dataclasses.replace(problem, r=np.array(problem.r), b=np.array(problem.b))
     return problem, sim.law_state(data.state_prev)
 
 

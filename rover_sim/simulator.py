@@ -253,7 +253,7 @@ class Simulator:
             return None
         from .deformable import critical_height
 
-        soil = getattr(law, "soil", None)
+        soil = law.soil if law.uses_soil else None   # checklist item 2 (contact_laws.base)
         if soil is None:
             return np.zeros(self.nw), 1.0, self.deform.unload_k0, self.deform.unload_A_u, 0.0
         k = np.array([soil.pressure_modulus(b) for b in self.contact.b])
@@ -305,7 +305,8 @@ class Simulator:
         if self.deform is not None:
             n_w, H_w = self._deformed_surface(data, q)
         else:
-            n_w, H_w = (_NO_N, _NO_H) if self.contact.plane else self.contact.surface_under(q)
+            n_w, H_w = (_NO_N, _NO_H) if self.contact.plane else \
+                self._under_centres(data, q, self.terrain)
         q_next, v_next = data.q_prev, data.v_prev          # the buffers of two steps ago
         if self._fused is not None and isinstance(data.state, np.ndarray):
             kern = self.kernel
@@ -349,14 +350,20 @@ class Simulator:
             surface(q, self._ti, self._tf, self._base_plane, td.hk, td.hv, td.P, td.prm, self._r,
                     self._b, td.z_prev, data.O, data.ax, data.n_b, data.H_b, data.n_w5, data.H_w)
         else:
-            O = data.O
-            wheel_frames(q, self._ti, self._tf, O, data.ax)
-            base = self.deform.base
-            data.n_b[:] = base.normal(O[:, 0], O[:, 1])
-            data.H_b[:] = base.height(O[:, 0], O[:, 1])
-            _sample(td.hk, td.hv, td.P, td.prm, O, data.ax, self._r, self._b, td.z_prev, data.n_b,
-                    data.H_b, data.n_w5, data.H_w)    # the frames are computed: the read alone
+            self._under_centres(data, q, self.deform.base)
+            _sample(td.hk, td.hv, td.P, td.prm, data.O, data.ax, self._r, self._b, td.z_prev,
+                    data.n_b, data.H_b, data.n_w5, data.H_w)  # the frames are computed: the read
         return data.n_w5, data.H_w
+
+    def _under_centres(self, data: SimData, q: np.ndarray, terrain):
+        """Normal and height of ``terrain`` (not a plane: asked in Python) under each wheel centre
+        at q, into ``data.n_b, data.H_b``; the centres and spin axes into ``data.O, data.ax``
+        (one computation of the centres for the rigid and the deformable terrain alike)."""
+        wheel_frames(q, self._ti, self._tf, data.O, data.ax)
+        x, y = data.O[:, 0], data.O[:, 1]
+        data.n_b[:] = terrain.normal(x, y)
+        data.H_b[:] = terrain.height(x, y)
+        return data.n_b, data.H_b
 
     def _press_terrain(self, data: SimData) -> None:
         """Step 3 of rover_sim.deformable: every wheel in contact writes its patch (the contact

@@ -581,8 +581,7 @@ def _one_line(exc: BaseException) -> str:
 def run_case(task: Mapping[str, Any]) -> dict[str, Any]:
     """One run of a study, in a worker: never raises; returns the row's values (metrics,
     user metrics, status, success, message, wall_s, trace)."""
-    from .cli import _warm_up
-    from .run import RunStats, TraceRecorder, run
+    from .run import RunStats, TraceRecorder, run, warm_up
     from .scenario import build, scenario_from_dict
     from .simulator import SimulationDiverged
     from .testbed import excess_message, force_limit
@@ -594,7 +593,7 @@ def run_case(task: Mapping[str, Any]) -> dict[str, Any]:
         scn = scenario_from_dict(task["raw"], task["file"])
         r = build(scn)
         sim = r.sim
-        warm = _warm_up(sim, r.q0, r.v0)   # the first run of a worker compiles or loads kernels
+        warm = warm_up(sim, r.q0, r.v0)   # the first run of a worker compiles or loads kernels
         st, mo = RunStats(force_limit(sim)), Motion()
         rec = TraceRecorder() if task["user_metrics"] or task["trace"] else None
         try:
@@ -753,24 +752,22 @@ def read_table(path: str) -> list[dict[str, str]]:
 # what a run imports: the forkserver imports these once, and every worker forked from it has
 # them; the last one also loads the base scenario's kernels there (WARM_ENV)
 _WORKER_MODULES = ("distributed", "rover_sim.run", "rover_sim.cli", "rover_sim.scenario",
-                   "rover_sim.testbed", "rover_sim.study", "rover_sim._study_preload")
+                   "rover_sim.testbed", "rover_sim._study_preload")
 WARM_ENV = "ROVER_SIM_STUDY_WARM"   # JSON {scenario, set}, for the forkserver only
 
 
-def warm(spec: Mapping[str, Any]) -> float:
+def warm(spec: Mapping[str, Any]) -> None:
     """Build the scenario ``spec`` names and take one discarded step: Numba loads (or compiles)
     the kernels of its law here, once, and every worker forked from this process has them.
-    Never raises (the study's own checks report a bad scenario); returns the seconds spent."""
-    from .cli import _warm_up
+    Never raises (the study's own checks report a bad scenario)."""
+    from .run import warm_up
     from .scenario import build, load_scenario
 
-    t0 = time.perf_counter()
     try:
         r = build(load_scenario(spec["scenario"], list(spec.get("set", []))))
-        _warm_up(r.sim, r.q0, r.v0)
+        warm_up(r.sim, r.q0, r.v0)
     except Exception:  # noqa: BLE001 - a warm-up only; the workers load what they need
         pass
-    return time.perf_counter() - t0
 
 
 def _warm_spec(study_file: str) -> dict | None:

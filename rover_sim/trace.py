@@ -229,7 +229,9 @@ def validate(arrays: Mapping[str, np.ndarray], path: str = "<trace>") -> dict[st
         raise TraceError(f"{path}: not a rover_sim trace: missing channel(s) {', '.join(missing)}")
     meta = _meta(arrays, path)
     a = {k: np.asarray(v) for k, v in arrays.items()}
-    for k in _NUMERIC:
+    law = tuple(k for k in a if k.startswith("law_"))   # the law's diagnostics, (N, nw)
+    numeric = _NUMERIC + law
+    for k in numeric:
         if k in a and (a[k].dtype.kind not in "fiu"):
             raise TraceError(f"{path}: {k}: must hold real numbers, got dtype {a[k].dtype}")
     if a["wheel_names"].dtype.kind not in "US":
@@ -250,6 +252,7 @@ def validate(arrays: Mapping[str, np.ndarray], path: str = "<trace>") -> dict[st
                      len(rows) if rows is not None else None,
                      tx.shape[0] if tx is not None and tx.ndim == 1 else None,
                      ty.shape[0] if ty is not None and ty.ndim == 1 else None)
+    expect.update((k, (N, nw)) for k in law)
     for k, shape in expect.items():
         if k not in a:
             continue
@@ -257,7 +260,7 @@ def validate(arrays: Mapping[str, np.ndarray], path: str = "<trace>") -> dict[st
         if len(got) != len(shape) or any(e is not None and g != e for g, e in zip(got, shape)):
             want = "(" + ", ".join("·" if e is None else str(e) for e in shape) + ")"
             raise TraceError(f"{path}: {k}: shape {got}, expected {want}")
-    for k in _NUMERIC:
+    for k in numeric:
         if k in a and not np.all(np.isfinite(a[k])):
             raise TraceError(f"{path}: {k}: holds NaN or infinite values")
     t = a["time"].astype(float)
@@ -269,14 +272,6 @@ def validate(arrays: Mapping[str, np.ndarray], path: str = "<trace>") -> dict[st
         if k in a and a[k].size > 1 and not np.all(np.diff(a[k].astype(float)) > 0.0):
             raise TraceError(f"{path}: {k}: must be strictly increasing")
     _check_deformed(a, path)
-    for k in a:   # the law's diagnostics ([record] law_extras): real, finite, (N, nw)
-        if k.startswith("law_"):
-            if a[k].dtype.kind not in "fiu":
-                raise TraceError(f"{path}: {k}: must hold real numbers, got dtype {a[k].dtype}")
-            if a[k].shape != (N, nw):
-                raise TraceError(f"{path}: {k}: shape {a[k].shape}, expected ({N}, {nw})")
-            if not np.all(np.isfinite(a[k])):
-                raise TraceError(f"{path}: {k}: holds NaN or infinite values")
     return meta
 
 
