@@ -113,6 +113,20 @@ class TerrainSpecError(ValueError):
     """Bad deformable-terrain input: one line naming the field."""
 
 
+def check_grid(cell: float, extent) -> None:
+    """The grid's checks, for the terrain and the scenario alike: Δ > 0, extent [x0, x1, y0, y1]
+    with x1 > x0, y1 > y0, and cell indices that fit the tile hash (< 2^32 from the origin).
+    Raises :class:`TerrainSpecError` ``"terrain.<field>: <problem>"``."""
+    if not (cell > 0.0 and math.isfinite(cell)):
+        raise TerrainSpecError(f"terrain.cell: must be > 0, got {cell!r}")
+    e = tuple(extent)
+    if len(e) != 4 or not (e[1] > e[0] and e[3] > e[2]):
+        raise TerrainSpecError(f"terrain.extent: must be [x0, x1, y0, y1] with x1 > x0 and "
+                               f"y1 > y0, got {list(e)}")
+    if max(map(abs, e)) / cell > 2.0 ** 32:
+        raise TerrainSpecError(f"terrain.extent: more than 2^32 cells of {cell:g} m from the origin")
+
+
 @njit(inline=True)
 def _key(ti, tj):
     return (ti + _OFF) * (1 << 32) + (tj + _OFF)
@@ -597,16 +611,7 @@ class DeformableTerrain(Terrain):
     kind = "deformable"
 
     def __post_init__(self):
-        for name, lo in (("cell", 0.0),):
-            v = getattr(self, name)
-            if not (v > lo and math.isfinite(v)):
-                raise TerrainSpecError(f"terrain.{name}: must be > {lo:g}, got {v!r}")
-        x0, x1, y0, y1 = self.extent
-        if not (x1 > x0 and y1 > y0):
-            raise TerrainSpecError(f"terrain.extent: must be [x0, x1, y0, y1] with x1 > x0 and "
-                                   f"y1 > y0, got {list(self.extent)}")
-        if max(abs(x0), abs(x1), abs(y0), abs(y1)) / self.cell > 2.0 ** 32:
-            raise TerrainSpecError("terrain.extent: more than 2^32 cells from the origin")
+        check_grid(self.cell, self.extent)
 
     # the base surface (Terrain's interface)
     def height(self, x, y):

@@ -563,13 +563,14 @@ def _terrain(t: dict, err, base_dir: str) -> TerrainSpec:
                 raise err(f"terrain.{k}", "missing (required for kind 'heightmap')")
     if spec.kind == "rough" and spec.wavelength_min > spec.wavelength_max:
         raise err("terrain.wavelength_min", f"must be <= wavelength_max ({spec.wavelength_max:g})")
-    if spec.deformable:
-        e = spec.extent
-        if len(e) != 4 or not (e[1] > e[0] and e[3] > e[2]):
-            raise err("terrain.extent", f"must be [x0, x1, y0, y1] with x1 > x0 and y1 > y0, got "
-                                        f"{list(e)}")
-        if max(map(abs, e)) / spec.cell > 2.0 ** 32:
-            raise err("terrain.extent", f"more than 2^32 cells of {spec.cell:g} m from the origin")
+    if spec.deformable:   # the grid's own checks (rover_sim.deformable), before any run
+        from .deformable import TerrainSpecError, check_grid
+
+        try:
+            check_grid(spec.cell, spec.extent)
+        except TerrainSpecError as exc:
+            field_, _, problem = str(exc).partition(": ")
+            raise err(field_, problem) from None
     return spec
 
 
