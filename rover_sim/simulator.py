@@ -18,8 +18,9 @@ actuation, and every table the kernels read); ``data = sim.create_data()`` holds
 step overwrites (Pinocchio's data, the contact workspace, the KKT and law scratch, q, v, t and
 the law state).  Data flow of one step, :meth:`Simulator.advance`:
 
-1. Pinocchio's three passes at (q, v): ``computeJointJacobians`` (placements and ``J``), ``crba``
-   (``M``, upper triangle), ``nonLinearEffects`` (``c``);
+1. Pinocchio's two passes at (q, v): ``crba`` in the WORLD convention (``M``, upper triangle,
+   and with it the placements and ``J``, as ``computeJointJacobians`` would give them),
+   ``nonLinearEffects`` (``c``);
 2. one compiled call (:func:`rover_sim.step._fused` for a law with a kernel): contact geometry,
    actuation, the URDF joint damping (implicit in D), the Delassus operator if the law needs it,
    the law's kernel, the joint limits, joint friction and body contacts
@@ -87,6 +88,7 @@ class StepResult:
 
 
 _NO_N, _NO_H = np.zeros((0, 3)), np.zeros(0)
+_WORLD = pin.Convention.WORLD     # crba then also fills J and the joint placements
 _NO_FACTOR = np.zeros((0, 0))
 
 
@@ -287,8 +289,7 @@ class Simulator:
     def dynamics_passes(self, data: SimData) -> None:
         """Step 1: Pinocchio's passes at (data.q, data.v)."""
         pm, pd = self.model.pin_model, data.rover.pin_data
-        pin.computeJointJacobians(pm, pd, data.q)
-        pin.crba(pm, pd, data.q)
+        pin.crba(pm, pd, data.q, _WORLD)    # M, and J and the placements (WORLD convention)
         pin.nonLinearEffects(pm, pd, data.q, data.v)
 
     def advance(self, data: SimData) -> None:

@@ -347,8 +347,16 @@ def test_one_pass_on_a_slope_is_todays_contact(tmp_path, name):
     de, _ = _trace(tmp_path, "sde", sc, *args, "--set", "terrain.deformable=true", "--set",
                    "terrain.flow_fraction=0.0")
     ri, _ = _trace(tmp_path, "sri", sc, *args)
-    assert np.max(np.abs(de["wheel_sinkage"] - ri["wheel_sinkage"])) <= TOL["rigid_z"]
-    assert np.max(np.abs(de["wheel_force"] - ri["wheel_force"])) <= TOL["rigid_f"]
+    # one pass lasts until a wheel first leaves the soil it pressed: a wheel that bounces meets
+    # its own rut on the deformable terrain (rightly), and whether one bounces on the rough
+    # terrain hangs on round-off (a one-ulp change of M flips a lift-off at t = 0.26 s)
+    on = de["wheel_in_contact"] | ri["wheel_in_contact"]
+    left = np.flatnonzero(np.any(on[:-1] & ~(de["wheel_in_contact"][1:] & ri["wheel_in_contact"][1:]),
+                                 axis=1))
+    k = left[0] + 1 if left.size else len(on)
+    assert np.all(on[:k].any(axis=0))                 # every wheel touched within the window
+    assert np.max(np.abs(de["wheel_sinkage"][:k] - ri["wheel_sinkage"][:k])) <= TOL["rigid_z"]
+    assert np.max(np.abs(de["wheel_force"][:k] - ri["wheel_force"][:k])) <= TOL["rigid_f"]
     assert de["terrain_zu"].max() > 0.0
 
 
