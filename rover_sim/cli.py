@@ -606,6 +606,8 @@ def cmd_fit(args) -> int:
           file=sys.stderr)
     for name, side in res.at_bound.items():
         print(f"rover-sim: warning: {name} ended at its {side} bound", file=sys.stderr)
+    for w in res.warnings:
+        print(f"rover-sim: warning: {w}", file=sys.stderr)
     return 0
 
 

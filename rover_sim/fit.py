@@ -36,7 +36,10 @@ rows); ratio < 1 means the model predicts better than knowing only the training 
 Sinkage datum.  ``sinkage_offset`` [m] is a parameter of the measurement, not of the soil:
 predicted sinkage + offset is compared with the measured one (a testbed whose zero of sinkage is
 uncertain).  It is reported with the fit and written in the fitted file's provenance, not as a soil
-key.
+key.  The fit warns (``FitResult.warnings``) when the offset exceeds the model's own median sinkage
+over the training rows: the datum, not the soil, then carries most of the measured sinkage, and
+the sinkage moduli are fitted to the slip trend alone (the CMU β = 0 rows do this: 1 mm of model
+sinkage under an 18 mm offset, README "Validation").
 """
 from __future__ import annotations
 
@@ -256,6 +259,7 @@ class FitResult:
     scales: dict[str, float]
     options: dict[str, Any] = field(default_factory=dict)
     correlation: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
 
 
 def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str, Any] | None = None,
@@ -359,7 +363,24 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
     return FitResult(list(specs), x0, values, sigma, flagged, soil_fit, _offset(specs, vals), pred,
                      per_q, rms, s2, n_rows, m, n_unfit, float(res.cost), int(calls[0]),
                      bool(res.success), str(res.message), time.perf_counter() - t0, weights, scales,
-                     {k: v for k, v in opts.items()}, corr)
+                     {k: v for k, v in opts.items()}, corr,
+                     _datum_warnings(cond, specs, _offset(specs, vals), pred))
+
+
+def _datum_warnings(cond: Conditions, specs, offset: float, pred) -> list[str]:
+    """A warning when a fitted ``sinkage_offset`` exceeds the model's own median sinkage over the
+    rows with a measured sinkage (module docstring, "Sinkage datum")."""
+    if not any(s.name == "sinkage_offset" for s in specs) or "sinkage_m" not in cond.measured:
+        return []
+    mq = np.isfinite(cond.measured["sinkage_m"]) & np.isfinite(pred["sinkage_m"])
+    if not mq.any():
+        return []
+    z_model = float(np.median(pred["sinkage_m"][mq] - offset))
+    if abs(offset) <= z_model:
+        return []
+    return [f"sinkage_offset {_fmt(offset)} m exceeds the model's own median sinkage "
+            f"{_fmt(z_model)} m over the training rows: the datum carries most of the measured "
+            "sinkage, so the sinkage parameters are fitted to its trend with slip alone"]
 
 
 # ------------------------------------------------------------------------------- held out
@@ -424,6 +445,7 @@ def summary_text(result: FitResult, cond: Conditions, held: Mapping[str, Any] | 
         flag = f"AT {result.at_bound[s.name].upper()} BOUND" if s.name in result.at_bound else ""
         L.append(f"{s.name:<16}{_fmt(result.start[s.name]):>13}{_fmt(result.values[s.name]):>13}"
                  f"{_fmt(result.sigma[s.name]):>12}  {s.unit:<11}{f'[{s.lo:g}, {s.hi:g}]':<24}{flag}")
+    L += [f"warning: {w}" for w in result.warnings]
     if result.n_unfit:
         L.append(f"warning: {result.n_unfit} predictions failed (load not carried within z <= r); "
                  f"counted as e = {UNFIT_RESIDUAL:g}")

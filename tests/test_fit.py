@@ -139,6 +139,25 @@ def test_sinkage_offset_is_recovered(tmp_path):
     res = F.fit(read_conditions(path), TRUTH, F.parse_params("k_phi,sinkage_offset", TRUTH), weights="std")
     assert res.values["sinkage_offset"] == pytest.approx(0.004, abs=2e-6)
     assert res.values["k_phi"] == pytest.approx(TRUTH.k_phi, rel=1e-3)
+    z_model = np.median(res.predictions["sinkage_m"]) - 0.004
+    assert 0.004 < z_model and res.warnings == []      # a datum smaller than the model's sinkage
+
+
+def test_a_datum_larger_than_the_models_sinkage_is_warned_of(tmp_path):
+    """An offset of 1.5 times the median sinkage: the measured sinkage is then mostly datum,
+    which the fit recovers (so the data are consistent) and says."""
+    path = _conditions(tmp_path, 0.0, n_slip=6)
+    text = open(path).read().splitlines()
+    k = text[0].split(",").index("sinkage_m")
+    z = np.array([float(line.split(",")[k]) for line in text[1:]])
+    off = 1.5 * float(np.median(z))
+    open(path, "w").write("\n".join([text[0]] + [",".join(c if j != k else f"{float(c) + off:.12g}"
+                                                 for j, c in enumerate(line.split(",")))
+                                         for line in text[1:]]) + "\n")
+    res = F.fit(read_conditions(path), TRUTH, F.parse_params("k_phi,sinkage_offset", TRUTH), weights="std")
+    assert res.values["sinkage_offset"] == pytest.approx(off, rel=1e-3)
+    assert len(res.warnings) == 1 and "exceeds the model's own median sinkage" in res.warnings[0]
+    assert "warning: sinkage_offset" in F.summary_text(res, read_conditions(path))
 
 
 def test_holdout_split_and_baseline(tmp_path):
@@ -219,3 +238,5 @@ def test_converted_cmu_fit_runs_and_reports(tmp_path, capsys):
     assert main(["fit", str(b0), "--soil", "dry_sand", "--fit", "k_phi,phi,K,sinkage_offset",
                  "-o", str(out)]) == 0
     assert "sinkage datum offset" in out.read_text()
+    # from dry sand's moduli the fit ends where the datum carries the sinkage (README, Validation)
+    assert "exceeds the model's own median sinkage" in capsys.readouterr().err

@@ -187,7 +187,7 @@ def _summary(res, train: Conditions, test: Conditions) -> dict[str, Any]:
                 options={k: v for k, v in res.options.items() if k != "rtol"},
                 train_rms=res.rms, test_pred={k: v.tolist() for k, v in pred.items()},
                 train_pred={k: np.asarray(v).tolist() for k, v in res.predictions.items()},
-                soil=soil_to_mapping(res.soil))
+                soil=soil_to_mapping(res.soil), warnings=list(res.warnings))
 
 
 def run_dataset(ds: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
@@ -392,8 +392,10 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
               "Fitted (final model: " + fin["label"] + "): " + ", ".join(
                   f"{k} = {_f(v, '.4g')} ± {_f(fin['sigma'][k], '.2g')}" for k, v in fin["values"].items())
               + (f"; **at a bound: {', '.join(fin['at_bound'])}**" if fin["at_bound"] else "; none at a bound")
-              + f"; s² = {_f(fin['s2'])}.", "",
-              "| target | measured | bound | |", "|---|---|---|---|"]
+              + f"; s² = {_f(fin['s2'])}.", ""]
+        for w in fin.get("warnings", []):
+            L += [f"Fit warning (`rover-sim fit`): {w}.", ""]
+        L += ["| target | measured | bound | |", "|---|---|---|---|"]
         for t in d["targets"]:
             L.append(f"| {t['name']} | {_f(t['value'])} | {t['bound']} | {'met' if t['passed'] else '**not met**'} |")
         qs = [q for q in ("drawbar_pull_N", "sinkage_m", "torque_Nm", "lateral_force_N") if q in fin["held"]]
@@ -412,6 +414,8 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
                 fitted += " [at bound: " + ", ".join(row["at_bound"]) + "]"
             if row.get("notes"):
                 fitted += "; " + "; ".join(row["notes"])
+            if any(w.startswith("sinkage_offset") for w in row.get("warnings", [])):
+                fitted += " [the datum carries the sinkage]"
             L.append(f"| {row['label']} | {fitted} | " + " | ".join(cells) +
                      f" | {_f(row['held']['drawbar_pull_N']['rms_rel'])} |")
         if d.get("sensitivity"):
