@@ -19,6 +19,39 @@ from ._jit import njit
 
 
 @njit
+def copy1(dst, src):
+    """dst[i] = src[i] (equal lengths), as a loop: NumPy's slice assignment from an array, in a
+    kernel, compiles Numba's formatted shape-mismatch error (unicode and f-string machinery,
+    ≈ 8 s of a first run's compile for nothing a step needs)."""
+    if dst.shape[0] != src.shape[0]:
+        raise ValueError("copy1: lengths differ")
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+@njit
+def copy2(dst, src):
+    """dst[i, j] = src[i, j] (equal shapes), as a loop (see :func:`copy1`)."""
+    if dst.shape[0] != src.shape[0] or dst.shape[1] != src.shape[1]:
+        raise ValueError("copy2: shapes differ")
+    for i in range(dst.shape[0]):
+        for j in range(dst.shape[1]):
+            dst[i, j] = src[i, j]
+
+
+@njit
+def copy3(dst, src):
+    """dst[i, j, k] = src[i, j, k] (equal shapes), as a loop (see :func:`copy1`)."""
+    if dst.shape[0] != src.shape[0] or dst.shape[1] != src.shape[1] or \
+            dst.shape[2] != src.shape[2]:
+        raise ValueError("copy3: shapes differ")
+    for i in range(dst.shape[0]):
+        for j in range(dst.shape[1]):
+            for k in range(dst.shape[2]):
+                dst[i, j, k] = src[i, j, k]
+
+
+@njit
 def chol(A):
     """In place: the lower triangle of A ← L with A = L Lᵀ.  False if A is not positive definite."""
     n = A.shape[0]
@@ -125,7 +158,7 @@ def factor(A, symmetric, piv):
     if symmetric:
         W = A.copy()
         if chol(W):
-            A[:, :] = W
+            copy2(A, W)
             return 1
     return 2 if lu(A, piv) else 0
 
@@ -141,7 +174,7 @@ def fsolve(A, kind, piv, B):
         Br = B[::-1].copy()
         chol_forward(A, Br)
         chol_backward(A, Br)
-        B[:, :] = Br[::-1]
+        copy2(B, Br[::-1])
     else:
         lu_solve(A, piv, B)
 

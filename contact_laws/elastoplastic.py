@@ -268,6 +268,7 @@ from typing import Any
 import numpy as np
 
 from . import _jit
+from ._linalg import copy1, copy2, copy3
 from .base import (MODE_EXPLICIT, SC_SLIP, SC_Z, SC_ZR, SC_ZU, ContactLaw, ContactProblem, LawKernel,
                    LawOutput, check_int, check_range, param, register)
 from .soil import Soil, require_soil
@@ -978,14 +979,14 @@ def elastoplastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st
             fresh[i, k] = fresh_f[i, k] != 0.0
     res = _predict_kernel(prm[:_C_SIZE], h, g, r, b, sc[SC_Z], sc[SC_SLIP], inc, u_c, phi, z,
                           fresh, delta, zeta, psi, tau, kappa, sc[SC_ZR], sc[SC_ZU])
-    lam[:, :] = res[5]
-    G[:, :, :] = res[6]
+    copy2(lam, res[5])
+    copy3(G, res[6])
     _, _, _, _, n_delta, n_zeta, n_sigma, n_tau, n_kappa = _state_views(st_next, nw, N, M)
-    n_delta[:, :] = res[0]
-    n_zeta[:, :] = res[1]
-    n_sigma[:, :] = res[2]
-    n_tau[:, :, :] = res[3]
-    n_kappa[:, :] = res[4]
+    copy2(n_delta, res[0])
+    copy2(n_zeta, res[1])
+    copy2(n_sigma, res[2])
+    copy3(n_tau, res[3])
+    copy2(n_kappa, res[4])
     return 0
 
 
@@ -998,9 +999,9 @@ def elastoplastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, 
     n_phi, n_z, n_psi, n_fresh, _, n_zeta, n_sigma, n_tau, n_kappa = _state_views(st_next, nw, N, M)
     phi1, psi1, z1, fresh1 = _advance_kernel(prm[:_C_SIZE], h, r, sc[SC_Z], u_next, phi, psi,
                                              n_zeta, n_sigma, n_tau, n_kappa, sc[SC_ZR], sc[SC_ZU])
-    n_phi[:] = phi1
-    n_psi[:] = psi1
-    n_z[:] = z1
+    copy1(n_phi, phi1)
+    copy1(n_psi, psi1)
+    copy1(n_z, z1)
     for i in range(nw):
         for k in range(N):
             n_fresh[i, k] = 1.0 if fresh1[i, k] else 0.0

@@ -60,7 +60,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _jit
-from ._linalg import lu as _lu, lu_solve as _lu_solve
+from ._linalg import copy1, copy2, copy3, lu as _lu, lu_solve as _lu_solve
 from .numerics import CONE_EXIT_REL, CONE_STICK_MARGIN, SLIP_DIR_MIN
 from .base import (MODE_DYNAMICS, MODE_EXPLICIT, MODE_ROWS, SC_DEPTH, SC_Z, ConstraintRows,
                    ContactLaw, ContactProblem, LawKernel, LawOutput, as_floats, check_int,
@@ -380,7 +380,7 @@ def _coulomb_pgs(Wf, u_free, z, in_contact, delta, h, mu, k_n, d_n, k_t, d_t, x,
     x_prev = np.empty_like(x)
     k = 0
     for k in range(1, sweeps + 1):
-        x_prev[:, :] = x
+        copy2(x_prev, x)
         for i in range(nw):
             if not in_contact[i]:
                 continue
@@ -635,10 +635,10 @@ def _coulomb_advance_kernel(delta, u_next, lam_applied, in_contact, h, mu, k_t):
 def ideal_rolling_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next, lam, G, mask,
                            target, uni):
     lam_, mask_, target_, uni_ = _ideal_rolling_kernel(sc[SC_DEPTH], h, prm[0], prm[1])
-    lam[:, :] = lam_
-    mask[:, :] = mask_
-    target[:, :] = target_
-    uni[:, :] = uni_
+    copy2(lam, lam_)
+    copy2(mask, mask_)
+    copy2(target, target_)
+    copy2(uni, uni_)
     G[:, :, :] = 0.0
     return 0
 
@@ -649,8 +649,8 @@ def visco_elastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st
     nw = sc.shape[1]
     lam_, G_, ok = _visco_elastic_kernel(sc[SC_Z], u_c, inc, st.reshape(nw, 2), h, prm[0], prm[1],
                                          prm[2], prm[3], prm[4], prm[5])
-    lam[:, :] = lam_
-    G[:, :, :] = G_
+    copy2(lam, lam_)
+    copy3(G, G_)
     return 0 if ok else -_BAD_SHAPE
 
 
@@ -658,7 +658,7 @@ def visco_elastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st
 def visco_elastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st_next):
     nw = sc.shape[1]
     delta, ok = _visco_elastic_advance_kernel(st.reshape(nw, 2), u_next, inc, h)
-    st_next[:] = delta.ravel()
+    copy1(st_next, delta.ravel())
     return 0 if ok else -_BAD_SHAPE
 
 
@@ -673,7 +673,7 @@ def coulomb_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st_next,
     lam_, n_solves = _coulomb_evaluate_kernel(
         W, u_free, sc[SC_Z], inc, st[:2 * nw].reshape(nw, 2), st[2 * nw:].reshape(nw, 2), h,
         prm[0], prm[1], prm[2], prm[3], prm[4], int(prm[5]), prm[6], prm[7])
-    lam[:, :] = lam_
+    copy2(lam, lam_)
     return -n_solves if n_solves < 0 else 0
 
 
@@ -682,8 +682,8 @@ def coulomb_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, st, st
     nw = sc.shape[1]
     delta, s_dir, ok = _coulomb_advance_kernel(st[:2 * nw].reshape(nw, 2), u_next, lam_applied,
                                                inc, h, prm[0], prm[3])
-    st_next[:2 * nw] = delta.ravel()
-    st_next[2 * nw:] = s_dir.ravel()
+    copy1(st_next[:2 * nw], delta.ravel())
+    copy1(st_next[2 * nw:], s_dir.ravel())
     return 0 if ok else -_BAD_SHAPE
 
 

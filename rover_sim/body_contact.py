@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import math
 import os
+import types
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -64,7 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contact_laws._jit import njit
-from contact_laws._linalg import factor, fsolve
+from contact_laws._linalg import copy1, copy2, factor, fsolve
 from contact_laws.simple import _coulomb_advance_kernel, _coulomb_iterate
 
 from ._fk import N_FLOAT, N_INT, KinematicChain, UnsupportedJoint, fk_placements
@@ -507,8 +508,8 @@ def _box_candidates(q, v, h, box, vals, cand):
 def _stack_rows(q, h, alpha, A_J, b_J, box, vals, cand, nB, A_C, nC, A, bb, lo, hi):
     """Â = [A_J; box rows; body rows], targets b̂ and the box rows' impulse bounds."""
     nJ = A_J.shape[0]
-    A[:nJ] = A_J
-    bb[:nJ] = b_J
+    copy2(A[:nJ], A_J)
+    copy1(bb[:nJ], b_J)
     for a in range(nB):
         k = cand[a]
         iv, iq, kind = box[k, 0], box[k, 1], box[k, 2]
@@ -522,7 +523,7 @@ def _stack_rows(q, h, alpha, A_J, b_J, box, vals, cand, nB, A_C, nC, A, bb, lo, 
             A[r_, iv] = sgn
             bb[r_] = -g / h if g >= 0.0 else min(-alpha * g / h, LIMIT_RECOVERY_MAX)
             lo[r_], hi[r_] = 0.0, np.inf
-    A[nJ + nB:] = A_C[:nC]
+    copy2(A[nJ + nB:], A_C[:nC])
 
 
 @njit(inline=True)
@@ -544,8 +545,8 @@ def _schur_all(M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A, bb, v):
     if kind_f == 0:
         return False, S, g2[:, 0]
     X = np.empty((n, 1 + m))
-    X[:, 0] = r
-    X[:, 1:] = A.T
+    copy1(X[:, 0], r)
+    copy2(X[:, 1:], A.T)
     fsolve(Mt, kind_f, piv, X)
     _schur_solve(X, A, bb, v, S, g2)
     return True, S, g2[:, 0]
@@ -592,6 +593,36 @@ def _body_delassus(S, g_, st, mu, n0, nB, nC, idxE, nE, gE, W, u_free):
             W[b2, a] = s_
 
 
+@njit
+def _body_solve(S, g_, st, mu, n0, nB, nC, idxE, nE, gE, W, u_free, z, inc_c, delta, s_dir, h, xf,
+                x, act, mode):
+    """The body points' rows of one pass of the box active set: their Delassus operator, the
+    coulomb law's own active set on it, μ_C = h x.  Returns False if that solve failed."""
+    _body_delassus(S, g_, st, mu, n0, nB, nC, idxE, nE, gE, W, u_free)
+    ns, _fb = _coulomb_iterate(W, u_free, z, inc_c, delta, s_dir.copy(), h, xf[0], xf[1], xf[2],
+                               xf[3], xf[4], BODY_MAX_ITER, BODY_SLIP_TOL, BODY_DIR_TOL, x, act,
+                               mode)
+    if ns < 0:
+        return False
+    for i in range(x.shape[0]):
+        if not act[i]:
+            x[i, 0] = x[i, 1] = x[i, 2] = 0.0
+        for a in range(3):
+            mu[n0 + nB + 3 * i + a] = h * x[i, a]
+    return True
+
+
+@njit
+def _no_body_solve(S, g_, st, mu, n0, nB, nC, idxE, nE, gE, W, u_free, z, inc_c, delta, s_dir, h,
+                   xf, x, act, mode):
+    return True
+
+
+@njit
+def _no_geometry(q, v, J, nH, xi, xf, depth, pts, fr, A_C, inc):
+    return 0
+
+
 @njit(inline=True)
 def _box_update(S, g_, st, mu, lo, hi, n0, nB):
     """Dantzig's step of the box LCP: a free row past a bound clamps to it; a clamped row whose
@@ -616,12 +647,15 @@ def _box_update(S, g_, st, mu, lo, hi, n0, nB):
     return changed
 
 
-@njit
-def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, nH, xi, xf,
-                 bst, xw):
+def _extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, nH, xi, xf,
+                  bst, xw):
     """The box rows and the body contacts of one step (module docstring).  Writes the impulse p,
     the per-point geometry and forces, the box μ into ``xw``; returns 0, or 1 if singular.
-    ``xw`` flags[0] = 1 when p ≠ 0 (the caller then adds p/h to f)."""
+    ``xw`` flags[0] = 1 when p ≠ 0 (the caller then adds p/h to f).
+
+    A template (:func:`_specialise`): :data:`extras_stage` with the body points (GEOMETRY,
+    BODY_SOLVE), :data:`extras_stage_box` for a model without any, which then compiles none of
+    their kernels (a fifth of a first run's compile time)."""
     n_box, n_pts, plane, box, ci, bod, pti, vals, Dp, cf, ptf = _xunpack(xi, xf)
     n = M.shape[0]
     nJ = A_J.shape[0]
@@ -631,7 +665,7 @@ def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, 
     mu_b[:] = 0.0
     flags[0] = 0.0
     inc = np.zeros(n_pts, np.bool_)
-    n_in = _geometry(q, v, J, nH, xi, xf, depth, pts, fr, A_C, inc) if n_pts else 0
+    n_in = GEOMETRY(q, v, J, nH, xi, xf, depth, pts, fr, A_C, inc) if n_pts else 0
     cand = np.empty(n_box, np.int64)
     nB = _box_candidates(q, v, h, box, vals, cand)
     if nB == 0 and n_in == 0:
@@ -680,18 +714,9 @@ def extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J, 
         _equality_rhs(S, g_, st, mu, nJ, nB, nC, idxE, nE, gE)
         if nE and not _solve_sub(S, idxE, nE, gE):
             return 1
-        if n_in:                               # the body points: coulomb's own active set
-            _body_delassus(S, g_, st, mu, nJ, nB, nC, idxE, nE, gE, W, u_free)
-            ns, _fb = _coulomb_iterate(W, u_free, z, inc_c, delta, s_dir.copy(), h, xf[0],
-                                       xf[1], xf[2], xf[3], xf[4], BODY_MAX_ITER, BODY_SLIP_TOL,
-                                       BODY_DIR_TOL, x, act, mode)
-            if ns < 0:
-                return 1
-            for i in range(n_in):
-                if not act[i]:
-                    x[i, 0] = x[i, 1] = x[i, 2] = 0.0
-                for a in range(3):
-                    mu[nJ + nB + 3 * i + a] = h * x[i, a]
+        if n_in and not BODY_SOLVE(S, g_, st, mu, nJ, nB, nC, idxE, nE, gE, W, u_free, z, inc_c,
+                                   delta, s_dir, h, xf, x, act, mode):
+            return 1
         for a in range(nE):                    # μ_E = S_EE⁻¹ (g_E − S_EK μ_K − S_EC μ_C)
             s_ = gE[a, 0]
             for cc in range(nC):
@@ -731,10 +756,9 @@ def add_impulse(f, xw, h, nv):
             f[j] += xw[j] / h
 
 
-@njit
-def extras_finish(v_next, h, xi, xf, xw, bst, bst_next, tau, power):
+def _extras_finish(v_next, h, xi, xf, xw, bst, bst_next, tau, power):
     """τ without the stage's impulse and the damping; the body points' anchors advanced with the
-    coulomb law's rule (:func:`contact_laws.simple._coulomb_advance_kernel`).  Returns τ·v_{k+1}."""
+    coulomb law's rule (:func:`_body_advance`; BODY_ADVANCE of the template).  Returns τ·v_{k+1}."""
     n_box, n_pts, plane, box, ci, bod, pti, vals, Dp, cf, ptf = _xunpack(xi, xf)
     nv = v_next.shape[0]
     p, depth, pts, fr, frc, A_C, mu_b, flags = _wunpack(xw, nv, n_pts, n_box)
@@ -754,8 +778,16 @@ def extras_finish(v_next, h, xi, xf, xw, bst, bst_next, tau, power):
     for i in range(n_pts):
         for a in range(4):
             bst_next[i, a] = 0.0
-    if n_in == 0:
-        return power
+    if n_in:
+        BODY_ADVANCE(v_next, h, xf, bst, bst_next, n_pts, n_in, depth, frc, A_C)
+    return power
+
+
+@njit
+def _body_advance(v_next, h, xf, bst, bst_next, n_pts, n_in, depth, frc, A_C):
+    """The stick anchors of the n_in body points in contact, advanced by the coulomb law's rule
+    (:func:`contact_laws.simple._coulomb_advance_kernel`)."""
+    nv = v_next.shape[0]
     delta = np.empty((n_in, 2))
     u = np.zeros((n_in, 3))
     lam = np.empty((n_in, 3))
@@ -779,7 +811,27 @@ def extras_finish(v_next, h, xi, xf, xw, bst, bst_next, tau, power):
                 bst_next[i, 0], bst_next[i, 1] = dnew[c, 0], dnew[c, 1]
                 bst_next[i, 2], bst_next[i, 3] = sdir[c, 0], sdir[c, 1]
             c += 1
-    return power
+
+
+@njit
+def _no_body_advance(v_next, h, xf, bst, bst_next, n_pts, n_in, depth, frc, A_C):
+    pass
+
+
+def _specialise(fn, name: str, **kernels):
+    """``fn`` compiled with its globals ``kernels`` bound (cached under ``name``: a direct call
+    of a global kernel is what Numba links and caches, as rover_sim.step._specialise does)."""
+    fn = types.FunctionType(fn.__code__, dict(globals(), **kernels), name)
+    fn.__qualname__, fn.__module__ = name, __name__
+    return njit(fn)
+
+
+extras_stage = _specialise(_extras_stage, "extras_stage", GEOMETRY=_geometry,
+                           BODY_SOLVE=_body_solve)
+extras_stage_box = _specialise(_extras_stage, "extras_stage_box", GEOMETRY=_no_geometry,
+                               BODY_SOLVE=_no_body_solve)
+extras_finish = _specialise(_extras_finish, "extras_finish", BODY_ADVANCE=_body_advance)
+extras_finish_box = _specialise(_extras_finish, "extras_finish_box", BODY_ADVANCE=_no_body_advance)
 
 
 def deepest_point(sim, q) -> float:

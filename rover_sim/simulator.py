@@ -228,7 +228,8 @@ class Simulator:
         self._r = np.ascontiguousarray(self.contact.r, dtype=float)
         self._b = np.ascontiguousarray(self.contact.b, dtype=float)
         self.kernel = law.kernel()
-        fused = S.FUSED.get(self.kernel.evaluate) if self.kernel is not None else None
+        pair = S.FUSED.get(self.kernel.evaluate) if self.kernel is not None else None
+        fused = None if pair is None else pair[0 if self.extras.n_pts else 1]
         # the one compiled call per step needs the wheel chain from q and a joint table
         self._fused = fused if (self.contact.chain and self._jt is not None) else None
         if self.kernel is not None:

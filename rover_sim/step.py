@@ -40,8 +40,8 @@ from contact_laws.numerics import (CONSTRAINT_RESIDUAL_ABS, CONSTRAINT_RESIDUAL_
                                    KKT_EPS_REL)
 
 STATUS_CONTRADICTORY = 4
-from contact_laws._linalg import (chol, chol_backward, chol_forward, dot, factor,  # noqa: F401
-                                  fsolve, lu, lu_solve)
+from contact_laws._linalg import (chol, chol_backward, chol_forward, copy1, copy2,  # noqa: F401
+                                  dot, factor, fsolve, lu, lu_solve)
 
 from ._fk import N_FLOAT, N_INT, _quat, fk_placements
 from .actuation import actuate
@@ -166,10 +166,10 @@ def joint_solve(Mt, kind, piv, r, A_J, b_J, v, dv, mu):
     n = Mt.shape[0]
     nJ = A_J.shape[0]
     X = np.empty((n, 1 + nJ))
-    X[:, 0] = r
-    X[:, 1:] = A_J.T
+    copy1(X[:, 0], r)
+    copy2(X[:, 1:], A_J.T)
     fsolve(Mt, kind, piv, X)
-    dv[:] = X[:, 0]
+    copy1(dv, X[:, 0])
     if nJ == 0:
         return True
     S = np.empty((nJ, nJ))
@@ -284,14 +284,14 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
     n_c = nJ + nc_w
     A_c = np.empty((n_c, n))               # candidate rows
     b_c = np.empty(n_c)
-    A_c[:nJ] = A_J
-    b_c[:nJ] = b_J
+    copy2(A_c[:nJ], A_J)
+    copy1(b_c[:nJ], b_J)
     for k in range(nc_w):
-        A_c[nJ + k] = A_w[cand[k]]
+        copy1(A_c[nJ + k], A_w[cand[k]])
         b_c[nJ + k] = target[cand[k] // 6, cand[k] % 6]
     X = np.empty((n, 1 + n_c))             # M̃⁻¹ [r, A_cᵀ]
-    X[:, 0] = r
-    X[:, 1:] = A_c.T
+    copy1(X[:, 0], r)
+    copy2(X[:, 1:], A_c.T)
     fsolve(Mt, kind, piv, X)
     S_c = np.empty((n_c, n_c))
     g_c = np.empty((n_c, 1))
@@ -304,7 +304,7 @@ def kkt_rows(M, nle, f, D, h, A_w, u_c, lam_w, G, use_G, sup, A_J, b_J, v,
             if k < nJ or wheel_on[cand[k - nJ] // 6]:
                 idx[n_s] = k
                 n_s += 1
-        dv[:] = X[:, 0]
+        copy1(dv, X[:, 0])
         mu_w[:, :] = 0.0
         if n_s:
             S = np.empty((n_s, n_s))
@@ -378,15 +378,15 @@ def dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
     # factor in reversed joint order (leaves before their parents: a kinematic tree's M̃ then
     # factors with no fill-in, and L⁻¹ keeps each wheel's column on its own chain)
     Mr = Lr                                # kept: the final solve of the step reuses it
-    Mr[:, :] = Mt[::-1, ::-1]
+    copy2(Mr, Mt[::-1, ::-1])
     if not chol(Mr):
         return False
     m = nw6 + nJ + 1
     Y = np.empty((n, m))                   # columns: A_wᵀ, A_Jᵀ, r, rows reversed
     for k in range(nw6):
-        Y[:, k] = A_w[sel[k], ::-1]
-    Y[:, nw6:nw6 + nJ] = A_J.T[::-1]
-    Y[:, m - 1] = r[::-1]
+        copy1(Y[:, k], A_w[sel[k], ::-1])
+    copy2(Y[:, nw6:nw6 + nJ], A_J.T[::-1])
+    copy1(Y[:, m - 1], r[::-1])
     chol_forward(Mr, Y)
     YtY = np.zeros((m, m))                 # Yᵀ Y, upper triangle, by rank-one row updates
     for i in range(n):
@@ -398,9 +398,9 @@ def dyn_build(M, nle, f, D, h, A_w, sel, A_J, b_J, v, W, u_free, Lr):
     for a in range(m):
         for b in range(a):
             YtY[a, b] = YtY[b, a]
-    W[:, :] = YtY[:nw6, :nw6]
+    copy2(W, YtY[:nw6, :nw6])
     dv_free = np.empty((n, 1))
-    dv_free[:, 0] = Y[:, m - 1]
+    copy1(dv_free[:, 0], Y[:, m - 1])
     if nJ:
         S = YtY[nw6:nw6 + nJ, nw6:nw6 + nJ].copy()
         C = np.empty((nJ, 1 + nw6))            # columns: the free rhs, then each wheel row
@@ -713,30 +713,41 @@ from . import body_contact as _bc  # noqa: E402  (joint limits, friction, dampin
 
 
 
-def _specialise(name: str, evaluate, advance, pre, solve, use_G: bool):
-    """:func:`_fused` for one law, compiled (and cached under its own name)."""
+def _specialise(name: str, evaluate, advance, pre, solve, use_G: bool, body: bool = True):
+    """:func:`_fused` for one law, compiled (and cached under its own name).  ``body`` False: the
+    variant for a model without body-contact points, whose joint-row stage
+    (:data:`rover_sim.body_contact.extras_stage_box`) compiles none of their kernels."""
     g = dict(globals(), LAW_EVALUATE=evaluate, LAW_ADVANCE=advance, PRE=pre, SOLVE=solve,
-             USE_G=use_G, DAMP=_bc.damp, EXTRAS_STAGE=_bc.extras_stage,
-             ADD_IMPULSE=_bc.add_impulse, EXTRAS_FINISH=_bc.extras_finish)
+             USE_G=use_G, DAMP=_bc.damp, ADD_IMPULSE=_bc.add_impulse,
+             EXTRAS_STAGE=_bc.extras_stage if body else _bc.extras_stage_box,
+             EXTRAS_FINISH=_bc.extras_finish if body else _bc.extras_finish_box)
     fn = types.FunctionType(_fused.__code__, g, name)
     fn.__qualname__, fn.__module__, fn.__doc__ = name, __name__, _fused.__doc__
     return njit(fn)
 
 
-step_bekker = _specialise("step_bekker", _bekker.bekker_evaluate, _bekker.bekker_advance,
-                          _no_dynamics, _solve_plain, True)
-step_elastoplastic = _specialise("step_elastoplastic", _elastoplastic.elastoplastic_evaluate,
-                                 _elastoplastic.elastoplastic_advance, _no_dynamics, _solve_plain,
-                                 True)
-step_visco_elastic = _specialise("step_visco_elastic", _simple.visco_elastic_evaluate,
-                                 _simple.visco_elastic_advance, _no_dynamics, _solve_plain, True)
-step_coulomb = _specialise("step_coulomb", _simple.coulomb_evaluate, _simple.coulomb_advance,
-                           dyn_build, _solve_plain, False)
-step_ideal_rolling = _specialise("step_ideal_rolling", _simple.ideal_rolling_evaluate,
-                                 _base.no_state_advance, _no_dynamics, _solve_rows, False)
+def _pair(name: str, *law):
+    """The two fused steps of a law: with body-contact points, and without (``name + '_box'``)."""
+    return _specialise(name, *law), _specialise(name + "_box", *law, body=False)
 
-FUSED = {_bekker.bekker_evaluate: step_bekker,
-         _elastoplastic.elastoplastic_evaluate: step_elastoplastic,
-         _simple.visco_elastic_evaluate: step_visco_elastic,
-         _simple.coulomb_evaluate: step_coulomb,
-         _simple.ideal_rolling_evaluate: step_ideal_rolling}
+
+step_bekker, step_bekker_box = _pair("step_bekker", _bekker.bekker_evaluate,
+                                     _bekker.bekker_advance, _no_dynamics, _solve_plain, True)
+step_elastoplastic, step_elastoplastic_box = _pair(
+    "step_elastoplastic", _elastoplastic.elastoplastic_evaluate,
+    _elastoplastic.elastoplastic_advance, _no_dynamics, _solve_plain, True)
+step_visco_elastic, step_visco_elastic_box = _pair(
+    "step_visco_elastic", _simple.visco_elastic_evaluate, _simple.visco_elastic_advance,
+    _no_dynamics, _solve_plain, True)
+step_coulomb, step_coulomb_box = _pair("step_coulomb", _simple.coulomb_evaluate,
+                                       _simple.coulomb_advance, dyn_build, _solve_plain, False)
+step_ideal_rolling, step_ideal_rolling_box = _pair(
+    "step_ideal_rolling", _simple.ideal_rolling_evaluate, _base.no_state_advance, _no_dynamics,
+    _solve_rows, False)
+
+# law kernel -> (fused step with body-contact points, fused step without)
+FUSED = {_bekker.bekker_evaluate: (step_bekker, step_bekker_box),
+         _elastoplastic.elastoplastic_evaluate: (step_elastoplastic, step_elastoplastic_box),
+         _simple.visco_elastic_evaluate: (step_visco_elastic, step_visco_elastic_box),
+         _simple.coulomb_evaluate: (step_coulomb, step_coulomb_box),
+         _simple.ideal_rolling_evaluate: (step_ideal_rolling, step_ideal_rolling_box)}

@@ -198,6 +198,34 @@ def test_without_body_contact_the_caster_robot_tips_through_the_ground():
     assert max(pitch) > 20.0
 
 
+def test_a_model_without_body_points_takes_the_step_that_compiles_none_of_their_kernels():
+    """Without body points the fused step is the ``_box`` variant, whose stage binds no-op stubs
+    in place of the body geometry, solve and anchor update (so a first run compiles none of
+    them); stepped with the full variant instead, the run is the same bit for bit."""
+    from rover_sim import body_contact as bc
+    from rover_sim import step as S
+
+    sim = _caster_sim(body_contact=False)
+    assert sim._fused is S.step_visco_elastic_box
+    assert _caster_sim()._fused is S.step_visco_elastic
+    g = S.step_visco_elastic_box.py_func.__globals__
+    assert g["EXTRAS_STAGE"] is bc.extras_stage_box and g["EXTRAS_FINISH"] is bc.extras_finish_box
+    assert bc.extras_stage_box.py_func.__globals__["GEOMETRY"] is bc._no_geometry
+    assert bc.extras_stage_box.py_func.__globals__["BODY_SOLVE"] is bc._no_body_solve
+    assert bc.extras_finish_box.py_func.__globals__["BODY_ADVANCE"] is bc._no_body_advance
+    runs = []
+    for fused in (S.step_visco_elastic_box, S.step_visco_elastic):
+        sim._fused = fused                       # (a test's swap: the Simulator is otherwise constant)
+        d = sim.create_data()
+        q = sim.model.neutral()
+        q[2] = 0.1
+        d.reset(q, np.zeros(sim.model.nv))
+        for _ in range(600):
+            sim.advance(d)
+        runs.append((d.q.copy(), d.v.copy()))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+
+
 def test_mesh_collision_gets_its_bounding_box(tmp_path):
     trimesh = pytest.importorskip("trimesh")
     trimesh.creation.box(extents=(0.4, 0.2, 0.1)).export(tmp_path / "belly.stl")

@@ -103,7 +103,7 @@ client, cluster = S._client(2, None)
 def probe():
     import os
     from rover_sim import step
-    return os.getppid(), len(step.step_bekker.signatures)
+    return os.getppid(), len(step.step_bekker.signatures) + len(step.step_bekker_box.signatures)
 print(*client.run(probe).values())
 client.close(); cluster.close()
 """
@@ -125,7 +125,7 @@ def test_local_workers_fork_from_a_warmed_server(tmp_path):
 
 def _bekker_signatures():
     from rover_sim import step
-    return len(step.step_bekker.signatures)
+    return len(step.step_bekker.signatures) + len(step.step_bekker_box.signatures)
 
 
 def test_scheduler_workers_are_warmed_while_the_study_is_checked(dask_cluster):
