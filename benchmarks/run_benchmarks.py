@@ -15,7 +15,7 @@ compare runs made at similar load.
    ``simulate()``, wall clock; and the thread CPU time, less sensitive to other processes),
    real-time factor RTF = h / (wall time per step), peak memory of the run (tracemalloc: the
    Python/NumPy allocations of one ``simulate()`` of N steps, trace included), and the split
-   between Pinocchio's three passes (``Simulator.dynamics_passes``) and the rest of the step
+   between Pinocchio's passes (``Simulator.dynamics_passes``) and the rest of the step
    (``Simulator.kernel_step``: for a built-in law one fused compiled call), timed around those
    two calls (clock reads between them: the sum is a little above the untimed step; the trace
    recording is the difference).

@@ -66,8 +66,9 @@ How to add a contact law
     parameters as one float array (:func:`as_floats`; counts as ints via :func:`check_int`: an
     int parameter would compile a second version), tables as one 2-D float array, and the state
     packed in one float array (:meth:`ContactLaw.pack_state` / :meth:`ContactLaw.unpack_state`).
-    Add its line ``step_<law> = _specialise(...)`` to ``rover_sim/step.py`` (``FUSED``): the
-    simulator then runs the whole step after Pinocchio in one compiled call.
+    Add its line ``step_<law>, step_<law>_box = _pair(...)`` to ``rover_sim/step.py``
+    (``FUSED``; the ``_box`` step serves models without body-contact points): the simulator
+    then runs the whole step after Pinocchio in one compiled call.
     ``tests/test_step.py`` checks that fused step against the generic path and against a dense
     KKT solve; the law's own oracle (``tests/test_<law>_oracle.py``) checks the kernel against
     the equations, never against a second implementation.  Numerical constants (regularisations,
