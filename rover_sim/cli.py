@@ -184,6 +184,12 @@ def _terrain_line(td) -> str:
             f"soil volume kept to {abs(bal) / max(scale, 1e-300):.1e}")
 
 
+def _compiling_note() -> None:
+    print("rover-sim: compiling the Numba kernels of this law's step (the first run after "
+          "installing or editing them: a minute or more; cached for later runs) ...",
+          file=sys.stderr, flush=True)
+
+
 def _summary(scn, r, st, wall: float, out: str | None, warm: float = 0.0, data=None) -> str:
     """The one-screen summary of a run from its :class:`~rover_sim.run.RunStats`: motion, slip,
     energy, a line per wheel, speed."""
@@ -323,7 +329,8 @@ def cmd_run(args) -> int:
     from .body_contact import joint_lines
     for line in joint_lines(sim):        # how each movable non-wheel joint is treated
         print(line, flush=True)
-    warm = warm_up(sim, q0, r.v0)
+    # told on a terminal only, as the progress bar (stderr stays empty for scripts)
+    warm = warm_up(sim, q0, r.v0, _compiling_note if sys.stderr.isatty() else None)
     cb, close = _progress(scn.n_steps + 1)
     stats = RunStats(force_limit(sim))
     rec = TraceRecorder() if out else None  # --no-trace holds no trace: the summary streams

@@ -22,6 +22,7 @@ needs the step that starts there: its forces).
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -341,15 +342,28 @@ class LawRecorder:
         return False
 
 
-def warm_up(sim: Simulator, q0: np.ndarray, v0: np.ndarray) -> float:
+ANNOUNCE_AFTER_S = 2.0   # a first step still running after this long is compiling (a cold cache)
+
+
+def warm_up(sim: Simulator, q0: np.ndarray, v0: np.ndarray,
+            announce: Callable[[], None] | None = None, after: float = ANNOUNCE_AFTER_S) -> float:
     """Seconds of one step, discarded: the first step of a process compiles the Numba kernels (or
     loads them from Numba's cache), which is not simulation time.  It runs on a data of its own:
-    the run that follows is unchanged."""
+    the run that follows is unchanged.  ``announce`` is called once, from a timer thread, if the
+    step is still running after ``after`` seconds (loading from the cache takes under one: the
+    kernels are being compiled), so that a user is told before the wait, not after it."""
+    timer = threading.Timer(after, announce) if announce is not None else None
+    if timer is not None:
+        timer.daemon = True
+        timer.start()
     t0 = time.perf_counter()
     try:
         sim.step(sim.create_data(), q0, v0, 0.0, None)
     except Exception:  # noqa: BLE001 - the run itself reports whatever this step would raise
         pass
+    finally:
+        if timer is not None:
+            timer.cancel()
     return time.perf_counter() - t0
 
 

@@ -62,6 +62,37 @@ def test_every_scenario_runs_with_every_law(scenario, law, tmp_path, capsys):
     assert "distance" in stdout and "max sinkage" in stdout
 
 
+class _StubSim:
+    """What warm_up calls: a first step that takes ``seconds``."""
+
+    def __init__(self, seconds):
+        self.seconds = seconds
+
+    def create_data(self):
+        return None
+
+    def step(self, *args):
+        time.sleep(self.seconds)
+
+
+def test_a_long_first_step_is_announced_while_it_runs_and_a_short_one_is_not(capsys):
+    """The warm-up tells the user before a long compile, not after it; ``rover-sim run`` passes the
+    note on a terminal only (stderr stays empty for scripts, as the tests above check)."""
+    from rover_sim.cli import _compiling_note
+    from rover_sim.run import warm_up
+
+    calls = []
+    t = warm_up(_StubSim(0.5), None, None, lambda: calls.append(time.perf_counter()), after=0.05)
+    assert len(calls) == 1 and t >= 0.5
+    calls.clear()
+    warm_up(_StubSim(0.0), None, None, lambda: calls.append(1), after=0.3)
+    time.sleep(0.4)                                  # the cancelled timer never fires
+    assert calls == []
+    _compiling_note()
+    err = capsys.readouterr().err
+    assert err.startswith("rover-sim: compiling the Numba kernels") and err.count("\n") == 1
+
+
 def test_scenarios_exist():
     names = {p.stem for p in SCENARIOS}
     assert {"single_wheel_slip_sweep", "rocker_bogie_flat_sand", "rocker_bogie_slope_20deg",
