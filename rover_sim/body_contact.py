@@ -45,9 +45,10 @@ Limits (documented): the wheel law's own forces are computed before this stage (
 so soft laws respond to first order); the ``coulomb`` and ``ideal_rolling`` wheel laws' own solves
 do not see the body and limit rows of the same step (a splitting, corrected the next step).
 
-Numba caches the fused steps of :mod:`rover_sim.step` under step.py's timestamp, and these
-kernels are compiled into them: after editing a kernel here, touch rover_sim/step.py (or clear
-its ``__pycache__``) so that the steps recompile.
+These kernels are compiled into the fused steps of :mod:`rover_sim.step`; an edit here empties
+the kernel cache at the next import (``contact_laws._jit._drop_stale_cache``), so the steps
+recompile.  A model without body points takes the ``_box`` variants of the stage
+(:data:`extras_stage_box`, :data:`extras_finish_box`), which compile none of the body kernels.
 
 References: Stewart & Trinkle (1996), an implicit time-stepping scheme for rigid-body dynamics
 with Coulomb friction (velocity-level unilateral constraints); Cottle, Pang & Stone (1992), the
