@@ -92,3 +92,18 @@ def njit(fn=None, *, reduce: bool = False, inline: bool = False):
     fastmath = {"reassoc", "contract"} if reduce else False
     return _numba.njit(cache=True, error_model="numpy", fastmath=fastmath,
                        inline="always" if inline else "never")(fn)
+
+
+def specialise(template, name: str, **kernels):
+    """``template`` compiled as a function of its own named ``name``, its global names
+    ``kernels`` bound to the given kernels (the rest of its module's globals as they are).
+
+    Why a copy and not a kernel argument: a kernel passed as an argument is a first-class
+    function, called through a pointer, which Numba can neither inline nor cache; a direct call
+    of a global is linked and cached.  Each specialisation is cached under its own ``name``
+    (rover_sim.step's fused steps, rover_sim.body_contact's joint-row stages)."""
+    import types
+
+    fn = types.FunctionType(template.__code__, dict(template.__globals__, **kernels), name)
+    fn.__qualname__, fn.__module__, fn.__doc__ = name, template.__module__, template.__doc__
+    return njit(fn)

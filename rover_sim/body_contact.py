@@ -58,14 +58,13 @@ from __future__ import annotations
 
 import math
 import os
-import types
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
 
-from contact_laws._jit import njit
+from contact_laws._jit import njit, specialise
 from contact_laws._linalg import copy1, copy2, factor, fsolve
 from contact_laws.simple import _coulomb_advance_kernel, _coulomb_iterate
 
@@ -654,7 +653,7 @@ def _extras_stage(q, v, M, nle, f, D, h, A_w, lam_w, G, use_G, sup, A_J, b_J, J,
     the per-point geometry and forces, the box μ into ``xw``; returns 0, or 1 if singular.
     ``xw`` flags[0] = 1 when p ≠ 0 (the caller then adds p/h to f).
 
-    A template (:func:`_specialise`): :data:`extras_stage` with the body points (GEOMETRY,
+    A template (:func:`contact_laws._jit.specialise`): :data:`extras_stage` with the body points (GEOMETRY,
     BODY_SOLVE), :data:`extras_stage_box` for a model without any, which then compiles none of
     their kernels (a fifth of a first run's compile time)."""
     n_box, n_pts, plane, box, ci, bod, pti, vals, Dp, cf, ptf = _xunpack(xi, xf)
@@ -819,20 +818,12 @@ def _no_body_advance(v_next, h, xf, bst, bst_next, n_pts, n_in, depth, frc, A_C)
     pass
 
 
-def _specialise(fn, name: str, **kernels):
-    """``fn`` compiled with its globals ``kernels`` bound (cached under ``name``: a direct call
-    of a global kernel is what Numba links and caches, as rover_sim.step._specialise does)."""
-    fn = types.FunctionType(fn.__code__, dict(globals(), **kernels), name)
-    fn.__qualname__, fn.__module__ = name, __name__
-    return njit(fn)
-
-
-extras_stage = _specialise(_extras_stage, "extras_stage", GEOMETRY=_geometry,
-                           BODY_SOLVE=_body_solve)
-extras_stage_box = _specialise(_extras_stage, "extras_stage_box", GEOMETRY=_no_geometry,
-                               BODY_SOLVE=_no_body_solve)
-extras_finish = _specialise(_extras_finish, "extras_finish", BODY_ADVANCE=_body_advance)
-extras_finish_box = _specialise(_extras_finish, "extras_finish_box", BODY_ADVANCE=_no_body_advance)
+extras_stage = specialise(_extras_stage, "extras_stage", GEOMETRY=_geometry,
+                          BODY_SOLVE=_body_solve)
+extras_stage_box = specialise(_extras_stage, "extras_stage_box", GEOMETRY=_no_geometry,
+                              BODY_SOLVE=_no_body_solve)
+extras_finish = specialise(_extras_finish, "extras_finish", BODY_ADVANCE=_body_advance)
+extras_finish_box = specialise(_extras_finish, "extras_finish_box", BODY_ADVANCE=_no_body_advance)
 
 
 def deepest_point(sim, q) -> float:

@@ -88,6 +88,11 @@ class Conditions:
         """The measured quantities with at least one value, in the order of :data:`QUANTITIES`."""
         return tuple(q for q in QUANTITIES if q in self.measured and np.isfinite(self.measured[q]).any())
 
+    @property
+    def n_values(self) -> int:
+        """The measured values over all rows and quantities (each one an observation a fit has)."""
+        return sum(int(np.count_nonzero(np.isfinite(self.measured[q]))) for q in self.quantities)
+
     def subset(self, index) -> "Conditions":
         """The rows ``index`` (an integer array or a boolean mask), same file and hash."""
         idx = np.arange(len(self))[np.asarray(index)]

@@ -296,7 +296,7 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
     p = len(specs)
     n_rows = int(np.count_nonzero(used))
     sig = sigmas(cond, weights, scales)
-    m_res = sum(int(np.count_nonzero(np.isfinite(cond.measured[q]))) for q in qs)
+    m_res = cond.n_values
     # a least-squares fit needs more measured values than parameters (each row's quantities
     # are separate observations: three quantities of three rows fix up to eight parameters)
     if m_res <= p:

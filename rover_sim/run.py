@@ -142,7 +142,7 @@ class TraceRecorder:
             self._snap = {int(round(x)) for x in np.linspace(0, n - 1, m)} if m > 1 else {n - 1}
         self._floating, self._h = sim.model.floating, sim.h
         if self.law_extras is None:
-            self.law_extras = bool(getattr(getattr(r.scenario, "record", None), "law_extras", False))
+            self.law_extras = r.scenario is not None and r.scenario.record.law_extras
         self._law_keys = None          # the law's extras, known at the first sample
         self.trace = Trace(self.ch, [w.name for w in sim.model.wheels], list(sim.row_names), 0.0,
                            list(sim.extras.body_names))

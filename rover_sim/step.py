@@ -30,11 +30,10 @@ leave ~1e-10).
 from __future__ import annotations
 
 import math
-import types
 
 import numpy as np
 
-from contact_laws._jit import njit
+from contact_laws._jit import njit, specialise
 from contact_laws.base import N_SCALARS
 from contact_laws.numerics import (CONSTRAINT_RESIDUAL_ABS, CONSTRAINT_RESIDUAL_REL, KKT_EPS_FLOOR,
                                    KKT_EPS_REL)
@@ -644,10 +643,10 @@ def _fused(q, v, M, nle, J, cmd_val, cmd_rate, ti, tf, n_w, H_w, ci, cf, prm, ta
     the law's state update and the body contacts' (:func:`~rover_sim.body_contact.extras_finish`).  Returns ``(status, max |v_{k+1}|, τ·v_{k+1}, q-check residual)``; status 0 ok,
     1 singular, 4 contradictory rows, 10 + the law's own nonzero status.
 
-    A template, not a kernel: :func:`_specialise` makes one copy per law whose globals
-    ``LAW_EVALUATE``, ``LAW_ADVANCE``, ``PRE``, ``SOLVE`` and ``USE_G`` are that law's, and compiles
-    it.  Direct calls to global kernels are what Numba links and caches (a kernel passed as an
-    argument is a first-class function: called through a pointer, and the cache cannot keep it)."""
+    A template, not a kernel: :func:`_specialise` makes two copies per law (with and without
+    body points) whose globals ``LAW_EVALUATE``, ``LAW_ADVANCE``, ``PRE``, ``SOLVE``, ``USE_G``
+    and the joint-row stage are that law's and that model's (:func:`contact_laws._jit.specialise`:
+    why copies, not kernel arguments)."""
     (sel, h, g, alpha, plane, ops, vals, A_J, sup, jt, r, b, f, D, b_J, W, u_free, Lr, lam, G, mask,
      target, uni, hv, tau, mu, mu_w, u_next, lam_out) = _unpack(ci, cf, wf, wb)
     err = contact_actuate(q, v, J, cmd_val, cmd_rate, h, alpha, ti, tf, n_w, H_w, plane, ops,
@@ -717,13 +716,10 @@ def _specialise(name: str, evaluate, advance, pre, solve, use_G: bool, body: boo
     """:func:`_fused` for one law, compiled (and cached under its own name).  ``body`` False: the
     variant for a model without body-contact points, whose joint-row stage
     (:data:`rover_sim.body_contact.extras_stage_box`) compiles none of their kernels."""
-    g = dict(globals(), LAW_EVALUATE=evaluate, LAW_ADVANCE=advance, PRE=pre, SOLVE=solve,
-             USE_G=use_G, DAMP=_bc.damp, ADD_IMPULSE=_bc.add_impulse,
-             EXTRAS_STAGE=_bc.extras_stage if body else _bc.extras_stage_box,
-             EXTRAS_FINISH=_bc.extras_finish if body else _bc.extras_finish_box)
-    fn = types.FunctionType(_fused.__code__, g, name)
-    fn.__qualname__, fn.__module__, fn.__doc__ = name, __name__, _fused.__doc__
-    return njit(fn)
+    return specialise(_fused, name, LAW_EVALUATE=evaluate, LAW_ADVANCE=advance, PRE=pre,
+                      SOLVE=solve, USE_G=use_G, DAMP=_bc.damp, ADD_IMPULSE=_bc.add_impulse,
+                      EXTRAS_STAGE=_bc.extras_stage if body else _bc.extras_stage_box,
+                      EXTRAS_FINISH=_bc.extras_finish if body else _bc.extras_finish_box)
 
 
 def _pair(name: str, *law):

@@ -153,9 +153,8 @@ def _fit_names(base, features, train: Conditions, drop=()) -> tuple[list[str], l
                 notes.append(f"{p} held at its start value ({why[p][1]} to learn it from)")
                 continue
             names.append(p)
-    n_values = sum(int(np.count_nonzero(np.isfinite(train.measured[q]))) for q in train.quantities)
     for p in drop:
-        if len(names) < n_values:
+        if len(names) < train.n_values:
             break
         if p in names:
             names.remove(p)
