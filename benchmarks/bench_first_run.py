@@ -9,7 +9,9 @@ the project's own cache is not touched), the main job's first step
 ``Simulator.advance``, which compiles every kernel the run needs.  Printed per round: the seconds
 of that first step, the number of functions Numba compiled (ours and the library overloads they
 pull in, from Numba's ``numba:compile`` events), and with ``--top`` the functions of largest
-*exclusive* compile time (a function's time minus its callees'), summed over their signatures.
+*exclusive* compile time (a function's time minus its callees'), summed over their signatures,
+and the functions compiled for more than one signature (a bool or int literal argument, written
+as a constant at a call site, is one: Numba compiles the callee once per literal value).
 With ``--against`` the rounds alternate between this checkout and the other one, so that machine
 drift between the two cancels.  Nothing here asserts a time (DESIGN §2).
 """
@@ -60,7 +62,9 @@ ex = collections.defaultdict(float)
 for name, dt in rows:
     ex[name] += dt
 best = sorted(ex.items(), key=lambda kv: -kv[1])[:top]
-print(json.dumps({"first_step_s": first, "compiles": len(rows), "top": best}))
+count = collections.Counter(name for name, _ in rows)
+again = sorted((kv for kv in count.items() if kv[1] > 1), key=lambda kv: -ex[kv[0]])
+print(json.dumps({"first_step_s": first, "compiles": len(rows), "top": best, "again": again}))
 """
 
 
@@ -92,6 +96,9 @@ def main(argv=None) -> int:
                   f"{r['compiles']} functions compiled; {load()}")
             for name, dt in r["top"]:
                 print(f"        {dt:6.2f} s  {name}")
+            if r["again"]:
+                print("        compiled more than once (one signature each): " +
+                      ", ".join(f"{name.rsplit('.', 1)[-1]} ×{k}" for name, k in r["again"]))
     return 0
 
 

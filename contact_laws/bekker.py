@@ -620,6 +620,14 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
     return theta_f, a, n
 
 
+@_jit.njit(inline=True)
+def _row_kind(m):
+    """(False, True) for ``near`` of :func:`_wong_reece_row`, computed from m ≥ 0 rather than
+    written as literals: Numba compiles a callee once per literal value of a bool argument, and the
+    row kernel is the costliest function of the first run (≈ 4 s a copy, measured)"""
+    return m < 0, m >= 0
+
+
 @_jit.njit
 def _wong_reece_rows(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ratio, gravity,
                      out, z_r, z_u):
@@ -632,9 +640,10 @@ def _wong_reece_rows(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_r
     K = np.empty(13)
     sig_f = np.empty(tab.shape[1])
     C = np.empty((9, tab.shape[1]))
+    base, _ = _row_kind(m)
     for i in range(m):
         theta_f, a, _ = _wong_reece_row(z[i], s[i], r[i], b[i], tan_beta[i], tab, prm, lateral,
-                                        bulldozing, clip_ratio, gravity, K, sig_f, C, False,
+                                        bulldozing, clip_ratio, gravity, K, sig_f, C, base,
                                         math.nan, z_r[i], z_u[i])
         for k in range(6):
             out[k, i] = K[k]
@@ -930,6 +939,7 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
     O = np.empty((3, 4))            # F_t, F_l, F_n, M_l and their ∂/∂z, ∂/∂s
     sig_f = np.empty(tab.shape[1])         # σ and ∂σ/∂tan β (n_β) of the front nodes
     C = np.empty((9, tab.shape[1]))
+    base, diff = _row_kind(nw)
     for i in range(nw):
         lam[i, :] = 0.0
         G[i, :, :] = 0.0
@@ -975,11 +985,12 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
         dz = z_p * FD_REL + FD_ABS
         ds = math.copysign(FD_REL, -s)                   # step into [−1, 1]
         theta_f, a, n = _wong_reece_row(z_p, s, ri, bi, tb, tab, prm, lateral, bulldozing,
-                                        clip_ratio, gravity, K[0], sig_f, C, False, math.nan, zr_i, zu_i)
+                                        clip_ratio, gravity, K[0], sig_f, C, base, math.nan, zr_i,
+                                        zu_i)
         _wong_reece_row(z_p + dz, s, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
-                        gravity, K[1], sig_f, C, True, n, zr_i, zu_i)
+                        gravity, K[1], sig_f, C, diff, n, zr_i, zu_i)
         _wong_reece_row(z_p, s + ds, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
-                        gravity, K[2], sig_f, C, True, n, zr_i, zu_i)
+                        gravity, K[2], sig_f, C, diff, n, zr_i, zu_i)
         ext[0, i], ext[1, i] = theta_f, a * theta_f
         for k in range(5):
             Kd[0, k] = K[0, k]
@@ -1023,9 +1034,9 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
             # the strength a stopped wheel holds with is taken at s = 0: the slip of a wheel at
             # rest is the regularisation's, and through σ(s) it would act as a steep dashpot
             _wong_reece_row(z_p, 0.0, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
-                            gravity, K[4], sig_f, C, True, math.nan, zr_i, zu_i)
+                            gravity, K[4], sig_f, C, diff, math.nan, zr_i, zu_i)
             _wong_reece_row(z_p + dz, 0.0, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
-                            gravity, K[5], sig_f, C, True, math.nan, zr_i, zu_i)
+                            gravity, K[5], sig_f, C, diff, math.nan, zr_i, zu_i)
             F_l = _hold_rows(h, gravity, prm, K, dz, st[2 * i], st[2 * i + 1],
                              u_c[i, 0], u_c[i, 1], f, df_q * vx, df_q * ri * (vx + V), ri, bi, zi,
                              O, G[i])
