@@ -36,7 +36,7 @@ rows); ratio < 1 means the model predicts better than knowing only the training 
 Sinkage datum.  ``sinkage_offset`` [m] is a parameter of the measurement, not of the soil:
 predicted sinkage + offset is compared with the measured one (a testbed whose zero of sinkage is
 uncertain).  It is reported with the fit and written in the fitted file's provenance, not as a soil
-key.  The fit warns (``FitResult.warnings``) when the offset exceeds the model's own median sinkage
+key.  The fit warns (``FitResult.warnings``; ``FitResult.datum_dominates`` the flag) when the offset exceeds the model's own median sinkage
 over the training rows: the datum, not the soil, then carries most of the measured sinkage, and
 the sinkage moduli are fitted to the slip trend alone (the CMU β = 0 rows do this: 1 mm of model
 sinkage under an 18 mm offset, README "Validation").
@@ -260,6 +260,7 @@ class FitResult:
     options: dict[str, Any] = field(default_factory=dict)
     correlation: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+    datum_dominates: bool = False   # the sinkage datum carries the sinkage (module docstring)
 
 
 def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str, Any] | None = None,
@@ -364,23 +365,24 @@ def fit(cond: Conditions, soil, specs: Sequence[ParamSpec], options: Mapping[str
                      per_q, rms, s2, n_rows, m, n_unfit, float(res.cost), int(calls[0]),
                      bool(res.success), str(res.message), time.perf_counter() - t0, weights, scales,
                      {k: v for k, v in opts.items()}, corr,
-                     _datum_warnings(cond, specs, _offset(specs, vals), pred))
+                     *_datum_check(cond, specs, _offset(specs, vals), pred))
 
 
-def _datum_warnings(cond: Conditions, specs, offset: float, pred) -> list[str]:
-    """A warning when a fitted ``sinkage_offset`` exceeds the model's own median sinkage over the
-    rows with a measured sinkage (module docstring, "Sinkage datum")."""
+def _datum_check(cond: Conditions, specs, offset: float, pred) -> tuple[list[str], bool]:
+    """(warnings, dominates): whether a fitted ``sinkage_offset`` exceeds the model's own median
+    sinkage over the rows with a measured sinkage, and the warning that says so (module docstring,
+    "Sinkage datum")."""
     if not any(s.name == "sinkage_offset" for s in specs) or "sinkage_m" not in cond.measured:
-        return []
+        return [], False
     mq = np.isfinite(cond.measured["sinkage_m"]) & np.isfinite(pred["sinkage_m"])
     if not mq.any():
-        return []
+        return [], False
     z_model = float(np.median(pred["sinkage_m"][mq] - offset))
     if abs(offset) <= z_model:
-        return []
+        return [], False
     return [f"sinkage_offset {_fmt(offset)} m exceeds the model's own median sinkage "
             f"{_fmt(z_model)} m over the training rows: the datum carries most of the measured "
-            "sinkage, so the sinkage parameters are fitted to its trend with slip alone"]
+            "sinkage, so the sinkage parameters are fitted to its trend with slip alone"], True
 
 
 # ------------------------------------------------------------------------------- held out

@@ -141,6 +141,7 @@ def test_sinkage_offset_is_recovered(tmp_path):
     assert res.values["k_phi"] == pytest.approx(TRUTH.k_phi, rel=1e-3)
     z_model = np.median(res.predictions["sinkage_m"]) - 0.004
     assert 0.004 < z_model and res.warnings == []      # a datum smaller than the model's sinkage
+    assert not res.datum_dominates
 
 
 def test_a_datum_larger_than_the_models_sinkage_is_warned_of(tmp_path):
@@ -157,6 +158,7 @@ def test_a_datum_larger_than_the_models_sinkage_is_warned_of(tmp_path):
     res = F.fit(read_conditions(path), TRUTH, F.parse_params("k_phi,sinkage_offset", TRUTH), weights="std")
     assert res.values["sinkage_offset"] == pytest.approx(off, rel=1e-3)
     assert len(res.warnings) == 1 and "exceeds the model's own median sinkage" in res.warnings[0]
+    assert res.datum_dominates
     assert "warning: sinkage_offset" in F.summary_text(res, read_conditions(path))
 
 

@@ -186,7 +186,8 @@ def _summary(res, train: Conditions, test: Conditions) -> dict[str, Any]:
                 options={k: v for k, v in res.options.items() if k != "rtol"},
                 train_rms=res.rms, test_pred={k: v.tolist() for k, v in pred.items()},
                 train_pred={k: np.asarray(v).tolist() for k, v in res.predictions.items()},
-                soil=soil_to_mapping(res.soil), warnings=list(res.warnings))
+                soil=soil_to_mapping(res.soil), warnings=list(res.warnings),
+                datum_dominates=res.datum_dominates)
 
 
 def run_dataset(ds: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
@@ -413,7 +414,7 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
                 fitted += " [at bound: " + ", ".join(row["at_bound"]) + "]"
             if row.get("notes"):
                 fitted += "; " + "; ".join(row["notes"])
-            if any(w.startswith("sinkage_offset") for w in row.get("warnings", [])):
+            if row["datum_dominates"]:
                 fitted += " [the datum carries the sinkage]"
             L.append(f"| {row['label']} | {fitted} | " + " | ".join(cells) +
                      f" | {_f(row['held']['drawbar_pull_N']['rms_rel'])} |")
