@@ -19,8 +19,8 @@ Wheel commands are in the rover's forward sense: a wheel joint whose positive sp
 negated copy of their command's value, so the kernel is the same for every rover.
 
 :class:`Actuation` compiles the commands once into the constant tables of :func:`actuate`, the
-kernel every step calls: per step only the schedule values are evaluated in Python, and not even
-those once every schedule is past its last knot.
+kernel every step calls: per step only the values of the schedules with more than one knot are
+evaluated in Python, and not even those once every schedule is past its last knot.
 """
 from __future__ import annotations
 
@@ -174,6 +174,14 @@ class Actuation:
         self._val_end = self._with_negated(np.array([float(cmd.value.values[-1])
                                                       for cmd in self.commands]))
         self._zero = np.zeros(len(self.commands) + len(negated))
+        self._rate0 = self._with_negated(np.zeros(len(self.commands)))  # −0 in negated slots
+        # before t_const only the schedules with more than one knot change: each with its slot,
+        # read time, whether its slope is a hold's, and its negated slot (−1: none)
+        self._live = tuple(
+            (c, cmd.value, late, hold,
+             len(self.commands) + negated.index(c) if c in negated else -1)
+            for c, (cmd, late, hold) in enumerate(zip(self.commands, self._late, self._hold))
+            if len(cmd.value.times) > 1)
         for a in (self.A_J, self.ops, self.vals):  # (cmd values stay writeable: one kernel type)
             a.flags.writeable = False
 
@@ -185,12 +193,18 @@ class Actuation:
         """``(cmd_val, cmd_rate)`` for the step from t (read-only arrays past ``t_const``)."""
         if t >= self.t_const:
             return self._val_end, self._zero
+        # a one-knot schedule's value is its last one and its slope 0: start from those (fresh
+        # arrays) and evaluate only the others (8 µs → 2.7 µs a step on the main job's ramp)
         th = t + h
-        val = np.array([cmd.value(th if late else t)
-                        for cmd, late in zip(self.commands, self._late)])
-        rate = np.array([cmd.value.rate(t) if hold else 0.0
-                         for cmd, hold in zip(self.commands, self._hold)])
-        return self._with_negated(val), self._with_negated(rate)
+        val, rate = self._val_end.copy(), self._rate0.copy()
+        for c, sched, late, hold, c_neg in self._live:
+            x = sched(th if late else t)
+            val[c] = x
+            if hold:
+                rate[c] = sched.rate(t)
+            if c_neg >= 0:
+                val[c_neg], rate[c_neg] = -x, -rate[c]
+        return val, rate
 
     def _with_negated(self, x: np.ndarray) -> np.ndarray:
         """The command values followed by the negated copies mirrored wheels read."""

@@ -14,6 +14,7 @@ algorithms and NumPy's dense solvers, and never calls the kernel it checks:
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -106,6 +107,53 @@ def test_actuation_matches_the_formulas():
         row = act.A_J[i]
         jn = name.split(":", 1)[1]
         assert row[model.iv(jn)] == 1.0
+
+
+def _schedule_ref(times, values, t):
+    """Piecewise linear through the knots, held outside (the Schedule docstring), by np.interp."""
+    return float(np.interp(t, times, values))
+
+
+@pytest.mark.interp
+def test_command_values_match_the_schedules_mirrored_wheels_included():
+    """``Actuation.values(t, h)``: each command's schedule at t + h (t for torque), its slope at t
+    for holds (0 otherwise), and a negated copy for the wheels whose spin is mirrored — before,
+    at and after the knots (from the last knot on, the constant arrays)."""
+    model = load_rover(str(Path(__file__).parent / "robots" / "mirror4.urdf"))
+    speed = Schedule((0.0, 0.5, 1.5), (0.0, 0.3, 0.8))
+    torque = Schedule((0.2, 1.0), (1.0, -2.0))
+    mirrored = [w.joint for w in model.wheels if w.sign < 0]
+    plain = [w.joint for w in model.wheels if w.sign > 0]
+    cmds = [JointCommand("speed", (mirrored[0], plain[0]), speed),
+            JointCommand("torque", (mirrored[1], plain[1]), torque)]
+    act = Actuation(model, cmds)
+    h = 1e-3
+    knots = sorted(set(speed.times + torque.times))
+    for t in [0.0, 0.1, 0.2, 0.4999, 0.5, 0.77, 1.0 - h, 1.0, 1.49, 1.5, 1.7, 3.0] + knots:
+        val, rate = act.values(t, h)
+        ref = [_schedule_ref(speed.times, speed.values, t + h),
+               _schedule_ref(torque.times, torque.values, t)]
+        assert val.shape == rate.shape == (4,)            # two commands, two negated copies
+        assert val[:2].tolist() == pytest.approx(ref, abs=1e-15), t
+        assert val[2:].tolist() == [-val[0], -val[1]], t   # the mirrored wheels' copies
+        assert np.all(rate == 0.0)                        # no hold command
+    assert act.values(3.0, h)[0] is act.values(4.0, h)[0]     # past the last knot: one array
+
+
+@pytest.mark.interp
+def test_hold_rates_and_constant_schedules():
+    model = load_rover(URDF["rocker_bogie"])
+    wheels = tuple(w.joint for w in model.wheels)
+    ramp = Schedule((0.0, 2.0), (0.0, 0.4))
+    cmds = [JointCommand("speed", wheels, Schedule.constant(0.8)),
+            JointCommand("hold", ("left_front_steer_joint",), ramp),
+            JointCommand("hold", ("right_front_steer_joint",), Schedule.constant(0.1))]
+    act = Actuation(model, cmds)
+    for t in (0.0, 0.3, 1.999, 2.0, 2.5):
+        val, rate = act.values(t, 1e-3)
+        assert val.tolist() == pytest.approx([0.8, _schedule_ref(ramp.times, ramp.values, t + 1e-3),
+                                              0.1], abs=1e-15)
+        assert rate.tolist() == [0.0, 0.2 if t < 2.0 else 0.0, 0.0]
 
 
 def test_hold_of_a_continuous_joint_goes_the_short_way_round():
