@@ -624,7 +624,7 @@ def _wong_reece_row(z, s, r, b, tan_beta, tab, prm, lateral, bulldozing, clip_ra
 def _row_kind(m):
     """(False, True) for ``near`` of :func:`_wong_reece_row`, computed from m ≥ 0 rather than
     written as literals: Numba compiles a callee once per literal value of a bool argument, and the
-    row kernel is the costliest function of the first run (≈ 4 s a copy, measured)"""
+    row kernel is among the costliest functions of the first run (5.4 s of compile, measured)."""
     return m < 0, m >= 0
 
 

@@ -36,10 +36,10 @@ rows); ratio < 1 means the model predicts better than knowing only the training 
 Sinkage datum.  ``sinkage_offset`` [m] is a parameter of the measurement, not of the soil:
 predicted sinkage + offset is compared with the measured one (a testbed whose zero of sinkage is
 uncertain).  It is reported with the fit and written in the fitted file's provenance, not as a soil
-key.  The fit warns (``FitResult.warnings``; ``FitResult.datum_dominates`` the flag) when the offset exceeds the model's own median sinkage
-over the training rows: the datum, not the soil, then carries most of the measured sinkage, and
-the sinkage moduli are fitted to the slip trend alone (the CMU β = 0 rows do this: 1 mm of model
-sinkage under an 18 mm offset, README "Validation").
+key.  The fit warns (``FitResult.warnings``, and sets ``FitResult.datum_dominates``) when the offset
+exceeds the model's own median sinkage over the training rows: the datum, not the soil, then
+carries most of the measured sinkage, and the sinkage moduli are fitted to the slip trend alone
+(the CMU β = 0 rows do this: 1 mm of model sinkage under an 18 mm offset, README "Validation").
 """
 from __future__ import annotations
 
