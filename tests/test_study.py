@@ -103,7 +103,7 @@ client, cluster = S._client(2, None)
 def probe():
     import os
     from rover_sim import step
-    return os.getppid(), len(step.step_bekker.signatures) + len(step.step_bekker_box.signatures)
+    return os.getppid(), len(step.step_bekker_box.signatures)   # the test bed: no body points
 print(*client.run(probe).values())
 client.close(); cluster.close()
 """
@@ -124,8 +124,19 @@ def test_local_workers_fork_from_a_warmed_server(tmp_path):
 
 
 def _bekker_signatures():
+    """Signatures of the fused step the studies' base scenario runs: the single-wheel test bed
+    has no body-contact points, so the ``_box`` variant (checked in the test below)."""
     from rover_sim import step
-    return len(step.step_bekker.signatures) + len(step.step_bekker_box.signatures)
+    return len(step.step_bekker_box.signatures)
+
+
+def test_the_study_base_scenario_runs_the_box_step():
+    from rover_sim import step
+    from rover_sim.scenario import build, load_scenario
+
+    sim = build(load_scenario(ROOT / "scenarios" / "single_wheel_slip_sweep.toml", [])).sim
+    assert sim.law.name == "bekker" and sim.extras.n_pts == 0
+    assert step.FUSED[sim.kernel.evaluate][1] is step.step_bekker_box
 
 
 def test_scheduler_workers_are_warmed_while_the_study_is_checked(dask_cluster):

@@ -393,7 +393,7 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
                   f"{k} = {_f(v, '.4g')} ± {_f(fin['sigma'][k], '.2g')}" for k, v in fin["values"].items())
               + (f"; **at a bound: {', '.join(fin['at_bound'])}**" if fin["at_bound"] else "; none at a bound")
               + f"; s² = {_f(fin['s2'])}.", ""]
-        for w in fin.get("warnings", []):
+        for w in fin["warnings"]:
             L += [f"Fit warning (`rover-sim fit`): {w}.", ""]
         L += ["| target | measured | bound | |", "|---|---|---|---|"]
         for t in d["targets"]:
