@@ -157,7 +157,32 @@ on it (r_s b and r_s² b in the shear resultants), and the N_g/(2π) grousers pe
 Rankine passive thrust P = b[K_p γ h_g (h + h_g/2) + 2c√K_p h_g] of a grouser whose top is at
 depth h = r(cos θ − cos θ_f) to the band's strength, P N_g/(2π r_s b).  h_g = 0 or N_g = 0 is
 the smooth wheel bit for bit.  The other issue-15 features of ``bekker`` are here by
-construction (shear state, reversal, one limit on (τ_t, τ_l)) or do not apply (n(s)).
+construction (shear state, reversal, one limit on (τ_t, τ_l)) or do not apply (n(s)), except
+front bulldozing, which is a switch (below).
+
+Front bulldozing (issue 15; ``front_bulldozing``, as in ``bekker``: the passive earth pressure of
+the soil pushed ahead of a sinking or locked wheel over its width, Ishigami 2007 after Bekker 1960
+/ Hegedus, X_c = π/4 − φ/2, D1 = cot X_c + tan(X_c + φ), D2 = cot X_c + cot² X_c tan φ):
+
+    R_f(z) = b D1 (c z + D2 γ z²/2),    γ = ρ g
+
+Here it is material state, like the band: the berm ahead of the wheel is a one-dimensional
+elastic–perfectly-plastic element whose force on the wheel along t, q, builds with the travel of
+the wheel centre and is capped by the passive resistance at the current sinkage,
+
+    q⁺ = clip(q − k_f h v_x,  −R_f(z⁺),  R_f(z⁺)),     k_f = R_f(z) / (m z) = b D1 (c + D2 γ z/2) / m
+
+with m = ``bulldozing_mobilisation`` the travel, as a fraction of the sinkage (the berm's
+height), that mobilises the full passive pressure (0.04: loose sand's wall movement for the
+passive state is of order a few per cent of the wall height; the value commonly tabulated after
+Clough & Duncan 1991 for loose sand, not checked against the original here).  So a wheel that
+travels forward meets −R_f, as ``bekker``'s, one that stops keeps the berm's force (it holds, as
+the band does: no fade at standstill is needed, the sign follows the travel's history), one that
+backs off unloads it elastically over m z and then builds a berm behind.  q adds to F_t (the
+resultant of a normal pressure on the rim passes through the centre: no soil torque), so r q to
+the moment at C; a wheel out of contact, or at z⁺ = 0, has none.  In G, while the element is
+elastic, ∂q/∂v_t = −h k_f and ∂q/∂ω_l = −h k_f r (v_x = v_t + r ω_l), symmetric and negative:
+dissipative; R_f's dependence on z is held fixed, as σ's is.
 
 Forces (same wrench and convention as every law, DESIGN §3): σ of the soil points is
 interpolated linearly in x to the rim points (constant beyond the outermost soil point, never
@@ -270,7 +295,7 @@ import numpy as np
 from . import _jit
 from ._linalg import copy1, copy2, copy3
 from .base import (MODE_EXPLICIT, SC_SLIP, SC_Z, SC_ZR, SC_ZU, ContactLaw, ContactProblem, LawKernel,
-                   LawOutput, check_int, check_range, param, register)
+                   LawOutput, ParameterError, check_int, check_range, param, register)
 from .soil import Soil, require_soil
 
 __all__ = ["ElastoplasticLaw", "ElastoplasticState", "flow_field"]
@@ -290,8 +315,10 @@ class ElastoplasticState:
     p_c = k_b ζ^n), ``sigma`` normal stress [Pa], ``fresh`` points that re-entered the window (no
     old position).  ``phi`` (nw,) lattice phase [slots], ``z`` (nw,) sinkage at which the state is
     registered [m].  Rim points (nw, M): ``tau`` (nw, M, 2) band shear stress (t, l) [Pa],
-    ``kappa`` plastic shear displacement [m]; ``psi`` (nw,) phase [slots].  ``ready`` is False
-    until the first evaluate sees the wheel geometry (``initial_state`` only knows nw).
+    ``kappa`` plastic shear displacement [m]; ``psi`` (nw,) phase [slots].  ``bull`` (nw,) the
+    force of the soil heaped in front of the wheel on it along t [N] (``front_bulldozing``; 0
+    without).  ``ready`` is False until the first evaluate sees the wheel geometry
+    (``initial_state`` only knows nw).
     """
 
     ready: bool = False
@@ -305,6 +332,7 @@ class ElastoplasticState:
     psi: Any = None
     tau: Any = None
     kappa: Any = None
+    bull: Any = None
 
 
 def flow_field(theta, z, s, r, soil: Soil, d=1.0, rear_ratio=0.0, peak_smoothing=0.3):
@@ -342,6 +370,10 @@ class ElastoplasticLaw(ContactLaw):
     damping: float = param(0.0, "N·s/m", "constant vertical damping added per wheel")
     grouser_height: float = param(0.0, "m", "grouser height h_g (0: smooth wheel; as bekker's)")
     grouser_count: int = param(0, "-", "number of grousers around the rim (0: smooth wheel)")
+    front_bulldozing: bool = param(False, "-", "front bulldozing resistance b·R_b(z) of a sinking or "
+                                               "locked wheel, as bekker's, built up by its travel")
+    bulldozing_mobilisation: float = param(0.04, "-", "travel, over the sinkage, that mobilises the "
+                                                      "full front bulldozing resistance")
 
     uses_soil = True
     dissipative = True
@@ -371,6 +403,10 @@ class ElastoplasticLaw(ContactLaw):
         check_range("grouser_height", self.grouser_height, 0.0, 1.0)
         object.__setattr__(self, "grouser_height", float(self.grouser_height))
         object.__setattr__(self, "grouser_count", check_int("grouser_count", self.grouser_count, 0, 1000))
+        if not isinstance(self.front_bulldozing, (bool, np.bool_)):
+            raise ParameterError("front_bulldozing",
+                                 f"must be true or false, got {self.front_bulldozing!r}")
+        check_range("bulldozing_mobilisation", self.bulldozing_mobilisation, 0.0, 1.0, lo_open=True)
         object.__setattr__(self, "_cache", None)        # the last evaluate (problem, state, result)
         object.__setattr__(self, "_consts", self._kernel_constants())
 
@@ -407,6 +443,13 @@ class ElastoplasticLaw(ContactLaw):
         C[_C_HG] = h_g
         C[_C_GC] = g_t * h_g * 2.0 * soil.cohesion * math.sqrt(K_p)
         C[_C_GG] = g_t * h_g * K_p * soil.density
+        # front bulldozing as in bekker: R_f = b D1 (c z + D2 γ z²/2), X_c = π/4 − φ/2 (Ishigami
+        # 2007 after Bekker/Hegedus); D1 = 0 switches it off; stored without b and g
+        X_c = math.pi / 4 - soil.friction_angle / 2
+        cot_X = 1.0 / math.tan(X_c)
+        C[_C_FB1] = cot_X + math.tan(X_c + soil.friction_angle) if self.front_bulldozing else 0.0
+        C[_C_FB2] = 0.5 * (cot_X + cot_X * cot_X * math.tan(soil.friction_angle)) * soil.density
+        C[_C_FBM] = self.bulldozing_mobilisation
         return C
 
     def initial_state(self, nw: int) -> ElastoplasticState:
@@ -454,12 +497,15 @@ class ElastoplasticLaw(ContactLaw):
         return ElastoplasticState(ready=True, nw=nw, phi=np.zeros(nw), z=z,
                                   fresh=np.zeros((nw, N), bool), delta=field, zeta=zeta,
                                   sigma=sigma, psi=np.zeros(nw), tau=np.zeros((nw, M, 2)),
-                                  kappa=np.zeros((nw, M)))
+                                  kappa=np.zeros((nw, M)), bull=np.zeros(nw))
 
     def _predict(self, problem: ContactProblem, st: ElastoplasticState):
-        """``_predict_kernel`` on (problem, st): the tuple documented there."""
+        """``_predict_kernel`` on (problem, st): the tuple documented there (a state made before
+        the berm's force was state has none: no berm)."""
+        bull = np.zeros(st.nw) if st.bull is None else np.ascontiguousarray(st.bull, dtype=np.float64)
         return _predict_kernel(self._consts, *_kernel_inputs(problem), st.phi, st.z, st.fresh,
-                               st.delta, st.zeta, st.psi, st.tau, st.kappa, *_history(problem))
+                               st.delta, st.zeta, st.psi, st.tau, st.kappa, bull,
+                               *_history(problem))
 
     # ------------------------------------------------------------------ interface
     def evaluate(self, problem: ContactProblem, state: ElastoplasticState) -> LawOutput:
@@ -482,6 +528,7 @@ class ElastoplasticLaw(ContactLaw):
         else:
             upd = self._predict(problem, st)
         delta, zeta, sigma, tau, kappa = upd[:5]
+        bull = upd[9]
         # the predicted arrays belong to nobody else (evaluate returned only lam, G and reductions):
         # the kernel applies the seam resets to them in place and they become the new state
         phi, psi, z, fresh = _advance_kernel(
@@ -490,7 +537,7 @@ class ElastoplasticLaw(ContactLaw):
             np.ascontiguousarray(u_next, dtype=np.float64), st.phi, st.psi, zeta, sigma, tau, kappa,
             *_history(problem))
         return ElastoplasticState(ready=True, nw=st.nw, phi=phi, z=z, fresh=fresh, delta=delta,
-                                  zeta=zeta, sigma=sigma, psi=psi, tau=tau, kappa=kappa)
+                                  zeta=zeta, sigma=sigma, psi=psi, tau=tau, kappa=kappa, bull=bull)
 
     # ------------------------------------------------------------------ diagnostics
     def rim_stresses(self, problem: ContactProblem, state: ElastoplasticState):
@@ -513,7 +560,8 @@ class ElastoplasticLaw(ContactLaw):
 
 # the constants vector of ``ElastoplasticLaw._kernel_constants``
 (_C_C1, _C_C2, _C_REAR, _C_PEAK, _C_ENTRY, _C_REMOULD, _C_N, _C_KC, _C_KPHI, _C_COH, _C_TANPHI,
- _C_K, _C_KS, _C_EOED, _C_ZDR, _C_DAMP, _C_DRATIO, _C_HG, _C_GC, _C_GG, _C_SIZE) = range(21)
+ _C_K, _C_KS, _C_EOED, _C_ZDR, _C_DAMP, _C_DRATIO, _C_HG, _C_GC, _C_GG, _C_FB1, _C_FB2, _C_FBM,
+ _C_SIZE) = range(24)
 
 
 def _per_wheel(a, nw: int) -> np.ndarray:
@@ -630,7 +678,7 @@ def _offset(z_r, z_u):
 
 @_jit.njit
 def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delta0, zeta0, psi,
-                    tau0, kappa0, z_r, z_u):
+                    tau0, kappa0, bull0, z_r, z_u):
     """The state at the end of the step moved with the problem's velocities u_c, its wrench and
     G (module docstring).
 
@@ -642,8 +690,9 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
     ζ = max(entry_precompaction, z_u − o): it is elastic from the rut floor and yields again at
     k z_uⁿ, the pressure it carried (Wong's repetitive loading, as in ``bekker``).  Returns the predicted end-of-step state
     (δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M)), lam_w (nw, 6), G (nw, 6, 6), the extras
-    (7, nw): θ_f, θ_m, σ_max, c_z, k_z, z⁺, max ζ⁺, and the rim samples (nw, M, 2): θ and the
-    σ interpolated to the rim point (0 off the soil), in lattice order.
+    (7, nw): θ_f, θ_m, σ_max, c_z, k_z, z⁺, max ζ⁺, the rim samples (nw, M, 2): θ and the
+    σ interpolated to the rim point (0 off the soil), in lattice order, and the front berm's
+    force (nw,) of the predicted state.
     """
     nw, N = delta0.shape
     M = kappa0.shape[1]
@@ -653,7 +702,8 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
             or phi.shape[0] != nw or z_st.shape[0] != nw or psi.shape[0] != nw
             or fresh.shape[0] != nw or fresh.shape[1] != N or zeta0.shape[0] != nw
             or zeta0.shape[1] != N or tau0.shape[0] != nw or tau0.shape[1] != M
-            or tau0.shape[2] != 2 or kappa0.shape[0] != nw or C.shape[0] != _C_SIZE):
+            or tau0.shape[2] != 2 or kappa0.shape[0] != nw or bull0.shape[0] != nw
+            or C.shape[0] != _C_SIZE):
         raise ValueError("elastoplastic kernel: problem and state shapes disagree")
     # δ, ζ, σ, τ, κ become the next state (``advance``): fresh arrays, never the inputs
     delta = np.empty((nw, N))
@@ -665,12 +715,15 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
     G = np.zeros((nw, 6, 6))
     ext = np.empty((7, nw))
     rim = np.empty((nw, M, 2))
+    bull = np.zeros(nw)
     for i in range(nw):
         _predict_wheel(C, h, g, i, r[i], b[i], z[i], slip[i], contact[i], u_c, phi[i], z_st[i],
                        psi[i], fresh, delta0, zeta0, tau0, kappa0,
                        delta, zeta, sigma, tau, kappa, lam, G, ext, rim,
                        _offset(z_r[i], z_u[i]), C[_C_ENTRY])
-    return delta, zeta, sigma, tau, kappa, lam, G, ext, rim
+        if C[_C_FB1] != 0.0 and contact[i]:
+            _front_berm(C, h, g, i, r[i], b[i], ext[5, i], u_c, bull0[i], bull, lam, G)
+    return delta, zeta, sigma, tau, kappa, lam, G, ext, rim, bull
 
 
 @_jit.njit
@@ -892,6 +945,29 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
 
 
 @_jit.njit
+def _front_berm(C, h, g, i, r, b, z_new, u_c, q0, bull, lam, G):
+    """Front bulldozing of wheel ``i`` (module docstring, Front bulldozing): the berm's force
+    q = clip(q0 − k_f h v_x, ±R_f(z⁺)) into ``bull[i]``, added to F_t (so r q to the moment at
+    C) and, while it is elastic, −h k_f ∂v_x/∂(v_t, ω_l) to G."""
+    d1 = C[_C_FB1] * b
+    bg = C[_C_FB2] * g
+    R = d1 * (C[_C_COH] + bg * z_new) * z_new
+    k_f = d1 * (C[_C_COH] + bg * z_new) / C[_C_FBM]             # R_f / (m z): full at a travel m z
+    v_x = u_c[i, 0] + r * u_c[i, 4]
+    q_tr = q0 - h * k_f * v_x
+    q = min(max(q_tr, -R), R)
+    bull[i] = q
+    lam[i, 0] += q
+    lam[i, 4] += r * q
+    if -R < q_tr < R:                  # elastic: ∂q/∂v_t = −h k_f, ∂q/∂ω_l = −h k_f r
+        kh = h * k_f
+        G[i, 0, 0] -= kh
+        G[i, 0, 4] -= kh * r
+        G[i, 4, 0] -= kh * r
+        G[i, 4, 4] -= kh * r * r
+
+
+@_jit.njit
 def _advance_kernel(C, h, r, z, u, phi, psi, zeta, sigma, tau, kappa, z_r, z_u):
     """``advance`` after the prediction: registers the lattices and the sinkage
     with the end-of-step velocities ``u`` (nw, 6) and resets the points that crossed a ring seam,
@@ -935,11 +1011,12 @@ def _advance_kernel(C, h, r, z, u, phi, psi, zeta, sigma, tau, kappa, z_r, z_u):
 
 # ----------------------------------------------------------- LawKernel adapter (contact_laws.base)
 # The state packed in one float array, per field and wheel-major: φ, z, ψ (nw); fresh (nw, N) as
-# 0/1; δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M).  ``prm`` is the constants vector, then N and M.
+# 0/1; δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M); the berm's force q (nw).  ``prm`` is the constants vector, then N and M.
 
 def _state_fields(nw: int, N: int, M: int):
     return (("phi", (nw,)), ("z", (nw,)), ("psi", (nw,)), ("fresh", (nw, N)), ("delta", (nw, N)),
-            ("zeta", (nw, N)), ("sigma", (nw, N)), ("tau", (nw, M, 2)), ("kappa", (nw, M)))
+            ("zeta", (nw, N)), ("sigma", (nw, N)), ("tau", (nw, M, 2)), ("kappa", (nw, M)),
+            ("bull", (nw,)))
 
 
 @_jit.njit
@@ -962,7 +1039,9 @@ def _state_views(st, nw, N, M):
     tau = st[o:o + 2 * nw * M].reshape(nw, M, 2)
     o += 2 * nw * M
     kappa = st[o:o + nw * M].reshape(nw, M)
-    return phi, z, psi, fresh, delta, zeta, sigma, tau, kappa
+    o += nw * M
+    bull = st[o:o + nw]
+    return phi, z, psi, fresh, delta, zeta, sigma, tau, kappa, bull
 
 
 @_jit.njit
@@ -972,21 +1051,22 @@ def elastoplastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st
     δ, ζ, σ, τ, κ go to ``st_next`` for :func:`elastoplastic_advance`."""
     nw = sc.shape[1]
     N, M = int(prm[_C_SIZE]), int(prm[_C_SIZE + 1])
-    phi, z, psi, fresh_f, delta, zeta, sigma, tau, kappa = _state_views(st, nw, N, M)
+    phi, z, psi, fresh_f, delta, zeta, sigma, tau, kappa, bull = _state_views(st, nw, N, M)
     fresh = np.empty((nw, N), dtype=np.bool_)
     for i in range(nw):
         for k in range(N):
             fresh[i, k] = fresh_f[i, k] != 0.0
     res = _predict_kernel(prm[:_C_SIZE], h, g, r, b, sc[SC_Z], sc[SC_SLIP], inc, u_c, phi, z,
-                          fresh, delta, zeta, psi, tau, kappa, sc[SC_ZR], sc[SC_ZU])
+                          fresh, delta, zeta, psi, tau, kappa, bull, sc[SC_ZR], sc[SC_ZU])
     copy2(lam, res[5])
     copy3(G, res[6])
-    _, _, _, _, n_delta, n_zeta, n_sigma, n_tau, n_kappa = _state_views(st_next, nw, N, M)
+    _, _, _, _, n_delta, n_zeta, n_sigma, n_tau, n_kappa, n_bull = _state_views(st_next, nw, N, M)
     copy2(n_delta, res[0])
     copy2(n_zeta, res[1])
     copy2(n_sigma, res[2])
     copy3(n_tau, res[3])
     copy2(n_kappa, res[4])
+    copy1(n_bull, res[9])
     return 0
 
 
@@ -995,8 +1075,8 @@ def elastoplastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, 
     """``LawKernel.advance``: :func:`_advance_kernel` on the prediction left in ``st_next``."""
     nw = sc.shape[1]
     N, M = int(prm[_C_SIZE]), int(prm[_C_SIZE + 1])
-    phi, _, psi, _, _, _, _, _, _ = _state_views(st, nw, N, M)
-    n_phi, n_z, n_psi, n_fresh, _, n_zeta, n_sigma, n_tau, n_kappa = _state_views(st_next, nw, N, M)
+    phi, _, psi, _, _, _, _, _, _, _ = _state_views(st, nw, N, M)
+    n_phi, n_z, n_psi, n_fresh, _, n_zeta, n_sigma, n_tau, n_kappa, _ = _state_views(st_next, nw, N, M)
     phi1, psi1, z1, fresh1 = _advance_kernel(prm[:_C_SIZE], h, r, sc[SC_Z], u_next, phi, psi,
                                              n_zeta, n_sigma, n_tau, n_kappa, sc[SC_ZR], sc[SC_ZU])
     copy1(n_phi, phi1)
@@ -1010,6 +1090,6 @@ def elastoplastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, 
 
 def _kernel_spec(law) -> LawKernel:
     N, M = law.n_soil, law.n_rim
-    n_state = 3 + 4 * N + 3 * M      # floats per wheel
+    n_state = 4 + 4 * N + 3 * M      # floats per wheel
     return LawKernel(elastoplastic_evaluate, elastoplastic_advance, MODE_EXPLICIT,
                      np.concatenate([law._consts, [float(N), float(M)]]), np.zeros((1, 1)), n_state)

@@ -89,6 +89,7 @@ OPTIONS = {                        # every option of the law, one at a time, off
     "stiff_thin_zone": {"E": 60e6, "nu": 0.45, "zone_depth_ratio": 0.3, "shear_band": 0.02,
                         "remould_length": 1e-3},
     "grousers": {"grouser_height": 0.01, "grouser_count": 20},      # issue 15
+    "front_bulldozing": {"front_bulldozing": True, "bulldozing_mobilisation": 0.03},  # issue 15
 }
 
 
@@ -167,7 +168,8 @@ def initial_state(law, P) -> dict:
     """The first state (``_init``'s docstring): soil under a wheel that starts sunk was pressed
     in at rest, virgin-loaded to the rim depth; lattice phases 0; no band stress."""
     N, M = law.n_soil, law.n_rim
-    out = {k: [] for k in ("phi", "psi", "z", "delta", "zeta", "sigma", "fresh", "tau", "kappa")}
+    out = {k: [] for k in ("phi", "psi", "z", "delta", "zeta", "sigma", "fresh", "tau", "kappa",
+                           "bull")}
     for i in range(P.nw):
         w = wheel_of(P, i)
         cst = constants(law, w.b)
@@ -183,6 +185,7 @@ def initial_state(law, P) -> dict:
         out["phi"].append(0.0)
         out["psi"].append(0.0)
         out["z"].append(z)
+        out["bull"].append(0.0)
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -199,6 +202,23 @@ def shear_return(tau_tr, kappa0, tau_f, cst):
     kappa = kappa0 + (t_tr - t) / cst.k_s
     H = tau_f * math.exp(-kappa / cst.K) / cst.K
     return [tau_tr[0] * t / t_tr, tau_tr[1] * t / t_tr], kappa, cst.k_s * H / (cst.k_s + H)
+
+
+def front_berm(law, w, z_new, q0, h, g):
+    """The berm ahead of the wheel (module doc, Front bulldozing): (q⁺, k_f, elastic).
+
+    R_f(z) = b D1 (c z + D2 γ z²/2) with Ishigami's (2007) D1 = cot X_c + tan(X_c + φ),
+    D2 = cot X_c + cot² X_c / cot φ, X_c = π/4 − φ/2; k_f = R_f/(m z); q⁺ = clip(q0 − k_f h v_x, ±R_f)."""
+    soil = law.soil
+    phi = soil.friction_angle
+    X_c = math.pi / 4 - phi / 2
+    D1 = 1.0 / math.tan(X_c) + math.tan(X_c + phi)
+    D2 = 1.0 / math.tan(X_c) + (1.0 / math.tan(X_c)) ** 2 / (1.0 / math.tan(phi))
+    gamma = soil.density * g
+    R = w.b * D1 * (soil.cohesion * z_new + D2 * gamma * z_new ** 2 / 2)
+    k_f = w.b * D1 * (soil.cohesion + D2 * gamma * z_new / 2) / law.bulldozing_mobilisation
+    q_tr = q0 - k_f * h * w.v_x
+    return min(max(q_tr, -R), R), k_f, -R < q_tr < R
 
 
 def interp_sorted(x, xs, ys):
@@ -317,6 +337,10 @@ def oracle_wheel(law, P, i, S, u_next, g):
     F_n_out = F_n - c_z * w.v_n
     lam = np.zeros(6)
     G = np.zeros((6, 6))
+    q, elastic = 0.0, False
+    if w.contact and law.front_bulldozing:          # its force adds to F_t (through the centre)
+        q, k_f, elastic = front_berm(law, w, z_new, float(S["bull"][i]), h, g)
+        F_t += q
     if w.contact:
         lam[:] = [F_t, F_l, max(F_n_out, 0.0), 0.0, r * F_t - T, 0.0]
         # ∂τ_t = h k_st ∂v_j, v_j = r_s ω_l − (v_t + r ω_l) cos θ; ∂τ_l = −h k_st ∂v_l
@@ -327,6 +351,10 @@ def oracle_wheel(law, P, i, S, u_next, g):
             dT = r_s * rsb * math.fsum(wq * h * k * dv[a] for (_, _, _, _, k), dv in zip(rows, dvj))
             G[0, col] = dFt
             G[4, col] = r * dFt - dT
+        if elastic:                 # ∂q/∂(v_t, ω_l) = −h k_f (1, r): v_x = v_t + r ω_l
+            for row, a in ((0, 1.0), (4, r)):
+                G[row, 0] -= a * h * k_f
+                G[row, 4] -= a * h * k_f * r
         G[1, 1] = -rb * math.fsum(wq * h * k for *_, k in rows)
         if F_n_out > 0.0:
             G[2, 2] = -(c_z + h * k_z)
@@ -345,7 +373,7 @@ def oracle_wheel(law, P, i, S, u_next, g):
                   damping_coefficient=c_z, stiffness_z=k_z, sinkage_predicted=z_new,
                   max_compaction=max_compaction)
     return dict(lam=lam, G=G, extras=extras, delta=delta, zeta=zeta, sigma=sigma, tau=tau,
-                kappa=kappa, phi=phi2, psi=psi2, z=max(w.z - h * u_next[i, 2], 0.0),
+                kappa=kappa, bull=q, phi=phi2, psi=psi2, z=max(w.z - h * u_next[i, 2], 0.0),
                 fresh=fresh2, rim=sorted(samples))
 
 
@@ -353,7 +381,7 @@ def oracle_step(law, P, S, u_next) -> SimpleNamespace:
     """evaluate + advance of the whole problem by the oracle: lam_w, G, extras and the new state."""
     arrays = initial_state(law, P) if not S.ready else {
         k: np.asarray(getattr(S, k)) for k in ("phi", "psi", "z", "delta", "zeta", "sigma",
-                                                "fresh", "tau", "kappa")}
+                                                "fresh", "tau", "kappa", "bull")}
     u_next = np.asarray(u_next, dtype=float)
     rows = [oracle_wheel(law, P, i, arrays, u_next, max(float(P.gravity), 1e-12))
             for i in range(P.nw)]
@@ -361,7 +389,7 @@ def oracle_step(law, P, S, u_next) -> SimpleNamespace:
                           G=np.array([w["G"] for w in rows]),
                           extras={k: np.array([w["extras"][k] for w in rows])
                                   for k in rows[0]["extras"]})
-    for k in ("delta", "zeta", "sigma", "tau", "kappa", "phi", "psi", "z", "fresh", "rim"):
+    for k in ("delta", "zeta", "sigma", "tau", "kappa", "bull", "phi", "psi", "z", "fresh", "rim"):
         setattr(out, k, np.array([w[k] for w in rows]))
     return out
 
@@ -381,7 +409,8 @@ def compare(law, P, S, u_next, what=""):
     err = {}
     rb = np.broadcast_to(np.asarray(P.r, float) * np.asarray(P.b, float), (P.nw,))
     f_scale = max(_scale(ref.lam_w), _scale(np.pi * rb * ref.extras["sigma_max"])) + 1.0
-    err["force_rel"] = np.abs(o.lam_w - ref.lam_w).max() / f_scale
+    err["force_rel"] = max(np.abs(o.lam_w - ref.lam_w).max(),
+                           np.abs(new.bull - ref.bull).max()) / f_scale      # + the berm's state
     err["G_rel"] = np.abs(o.G - ref.G).max() / _scale(ref.G, 1.0)
     r = np.broadcast_to(np.asarray(P.r, float), (P.nw,))
     b = np.broadcast_to(np.asarray(P.b, float), (P.nw,))
@@ -458,7 +487,8 @@ def random_state(rng, law, P) -> ElastoplasticState:
     return ElastoplasticState(ready=True, nw=nw, phi=phi, z=z_st,
                               fresh=rng.random((nw, N)) < 0.05, delta=delta, zeta=zeta,
                               sigma=rng.uniform(0.0, 1e4, (nw, N)), psi=rng.uniform(0.0, M, nw),
-                              tau=tau, kappa=kappa)
+                              tau=tau, kappa=kappa,
+                              bull=rng.normal(0.0, 20.0, nw) * rng.choice([0.0, 1.0], nw))
 
 
 def _rolling(nw=1, r=0.15, b=0.1, z=0.03, v_x=0.2, omega=None, v_l=0.0, v_n=0.0, h=1e-3):

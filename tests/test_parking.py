@@ -34,14 +34,15 @@ TOL = {
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "rocker_bogie_slope_20deg.toml"
 
 
-def _parked(angle_deg: float, duration: float, shear_state: bool, law: str = "bekker"):
+def _parked(angle_deg: float, duration: float, shear_state: bool, law: str = "bekker",
+            params: dict | None = None):
     raw = tomllib.loads(SCENARIO.read_text())
     raw["terrain"]["angle_deg"] = angle_deg
     raw["commands"] = [{"kind": "hold", "joints": "wheels", "value": 0.0}]
     raw["sim"]["duration"] = duration
     raw["record"] = {"dt": 0.5}
     if law != "bekker":
-        raw["contact"] = {"law": law}
+        raw["contact"] = {"law": law, "params": dict(params or {})}
     elif shear_state:
         # a 5 cm/s blend: the wheels hand over from the rolling law to the patch spring above
         # creep speeds, so the hold builds within a few seconds (README, "Contact laws")
@@ -83,6 +84,10 @@ def test_without_shear_state_the_held_rover_creeps():
 @pytest.mark.slow
 def test_elastoplastic_holds_by_construction():
     """elastoplastic keeps its rim shear band as state (its docstring): the same held rover on
-    20° comes to rest without any switch (measured: 26 mm, then no motion)."""
+    20° comes to rest without any switch (measured: 29 mm of base displacement, then no motion);
+    with the front berm as state too (``front_bulldozing``) it holds after less travel (17 mm)."""
     t, p = _parked(20.0, 10.0, False, law="elastoplastic")
     assert _rate_mm_per_min(t, p, 5.0) < TOL["creep_mm_per_min"]
+    tb, pb = _parked(20.0, 10.0, False, law="elastoplastic", params={"front_bulldozing": True})
+    assert _rate_mm_per_min(tb, pb, 5.0) < TOL["creep_mm_per_min"]
+    assert np.linalg.norm(pb[-1] - pb[0]) < np.linalg.norm(p[-1] - p[0])

@@ -1,0 +1,163 @@
+"""Front bulldozing in ``elastoplastic`` (issue 15): the berm ahead of the wheel as an
+elastic–perfectly-plastic element capped by bekker's passive resistance R_f(z) (module docstring of
+``contact_laws/elastoplastic.py``, Front bulldozing).  The kernel is checked point by point against
+the oracle in tests/test_elastoplastic_oracle.py (option "front_bulldozing"); here, against
+closed forms and the other law:
+
+* a locked wheel dragged at constant sinkage: the berm's force grows linearly with the travel at
+  the stiffness k_f = R_f/(m z) and caps at −R_f, holds when the wheel stops, and unloads and
+  builds the other way when it backs off; with R_f and k_f written out from Ishigami's (2007)
+  D1, D2 here, and the rest of the wrench the law's without the feature, to round-off;
+* G's berm part is the derivative of the berm's force (finite differences, elastic state);
+* saturated, the pull it costs is bekker's front bulldozing at the same sinkage (``wong_reece``
+  with and without ``front_bulldozing``: an independent implementation of the same R_f);
+* the fused step (the packed state of the compiled path) equals the generic path with it on.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from contact_laws.bekker import wong_reece
+from contact_laws.elastoplastic import ElastoplasticLaw
+from contact_laws.soil import get_soil
+
+from .conftest import SCENARIOS
+from .test_bekker import problem_from_u
+
+TOL = {
+    "berm_rel": 1e-12,       # the berm's force vs the closed form, of R_f: a sum of k steps  [~1e-15]
+    "rest_abs": 1e-9,        # the wrench with the feature minus q (and r q) vs without [N]: the
+    #                          same soil and band arithmetic, bit for bit in practice
+    "fd_rel": 1e-7,          # G's berm part vs a central difference (q is linear there)
+    "bekker_rel": 1e-9,      # the saturated cost in pull vs bekker's R_f (the same formula)
+    "fused_rel": 1e-9,       # fused vs generic step (tests/test_step.py's bound)
+}
+R_W, B_W, Z_W, H = 0.15, 0.1, 0.02, 1e-3     # wheel radius, width, sinkage [m]; step [s]
+
+
+def _passive(soil, b, z, m, g=9.81):
+    """(R_f, k_f): b D1 (c z + D2 γ z²/2) and R_f/(m z), X_c = π/4 − φ/2 (Ishigami 2007)."""
+    phi = soil.friction_angle
+    X_c = math.pi / 4 - phi / 2
+    cot = 1.0 / math.tan(X_c)
+    D1 = cot + math.tan(X_c + phi)
+    D2 = cot + cot ** 2 * math.tan(phi)
+    R = b * D1 * (soil.cohesion * z + D2 * soil.density * g * z * z / 2)
+    return R, R / (m * z)
+
+
+def _dragged(v_x):
+    """u_c of a locked wheel (ω = 0) whose centre moves at v_x [m/s]."""
+    return np.array([[v_x, 0.0, 0.0, 0.0, 0.0, 0.0]])
+
+
+def _steps(laws, v_x, n, states):
+    """n steps of each law at the same velocities; per step (lam_w, G, berm force) of each."""
+    u = _dragged(v_x)
+    P = problem_from_u(u, np.array([Z_W]), R_W, B_W, h=H)
+    out = []
+    for _ in range(n):
+        row = []
+        for k, law in enumerate(laws):
+            o = law.evaluate(P, states[k])
+            states[k] = law.advance(P, states[k], u, o.lam_w)
+            row.append((o.lam_w[0].copy(), o.G[0].copy(), float(states[k].bull[0])))
+        out.append(row)
+    return out
+
+
+@pytest.mark.interp
+@pytest.mark.parametrize("soil_name", ["dry_sand", "azimi_2013"])     # c = 0 and c > 0
+def test_berm_builds_with_travel_caps_holds_and_reverses(soil_name):
+    soil = get_soil(soil_name)
+    m, v = 0.04, 0.05
+    on = ElastoplasticLaw(soil=soil, front_bulldozing=True, bulldozing_mobilisation=m)
+    off = ElastoplasticLaw(soil=soil)
+    R, k_f = _passive(soil, B_W, Z_W, m)
+    states = [on.initial_state(1), off.initial_state(1)]
+    n_fwd = 2 * math.ceil(m * Z_W / (v * H))                 # twice the travel to mobilise it
+    q_expected = []
+    q = 0.0
+    for _ in range(n_fwd):                                   # forward: −k_f x, then −R_f
+        q = max(q - k_f * H * v, -R)
+        q_expected.append(q)
+    for _ in range(20):                                      # stopped: the berm holds its force
+        q_expected.append(q)
+    for _ in range(3 * n_fwd):                               # backing off: unload, then +R_f
+        q = min(q + k_f * H * v, R)
+        q_expected.append(q)
+    rows = (_steps([on, off], v, n_fwd, states) + _steps([on, off], 0.0, 20, states)
+            + _steps([on, off], -v, 3 * n_fwd, states))
+    got = np.array([r[0][2] for r in rows])
+    assert np.max(np.abs(got - q_expected)) <= TOL["berm_rel"] * R
+    # the path does what it is meant to: it caps at −R_f, holds there, caps at +R_f, and builds
+    assert q_expected[n_fwd - 1] == q_expected[n_fwd + 19] == -R and q_expected[-1] == R
+    assert got[n_fwd // 4] > -0.75 * R
+    for (lam_on, _, q_k), (lam_off, _, _) in rows:
+        extra = np.array([q_k, 0.0, 0.0, 0.0, R_W * q_k, 0.0])
+        assert np.max(np.abs(lam_on - lam_off - extra)) <= TOL["rest_abs"]
+
+
+@pytest.mark.interp
+def test_berm_part_of_G_is_its_derivative():
+    soil = get_soil("azimi_2013")
+    on = ElastoplasticLaw(soil=soil, front_bulldozing=True)
+    off = ElastoplasticLaw(soil=soil)
+    R, _ = _passive(soil, B_W, Z_W, on.bulldozing_mobilisation)
+    u0 = np.array([[0.02, 0.0, 0.0, 0.0, 0.4, 0.0]])          # rolling, slipping a little
+    P0 = problem_from_u(u0, np.array([Z_W]), R_W, B_W, h=H)
+    st_on = dataclasses.replace(on._init(P0), bull=np.array([-0.5 * R]))   # an elastic berm
+    st_off = off._init(P0)
+
+    def berm(u):
+        P = problem_from_u(u, np.array([Z_W]), R_W, B_W, h=H)
+        return on.evaluate(P, st_on).lam_w[0] - off.evaluate(P, st_off).lam_w[0]
+
+    G_berm = on.evaluate(P0, st_on).G[0] - off.evaluate(P0, st_off).G[0]
+    assert G_berm[0, 0] < 0.0                                 # the berm is there, and resists
+    for col in (0, 4):
+        e = 1e-4
+        du = np.zeros((1, 6))
+        du[0, col] = e
+        fd = (berm(u0 + du) - berm(u0 - du)) / (2 * e)
+        for row in (0, 4):
+            assert abs(fd[row] - G_berm[row, col]) <= TOL["fd_rel"] * abs(G_berm[0, 0]) + 1e-12
+    assert np.allclose(G_berm, G_berm.T, rtol=0, atol=1e-12 * abs(G_berm[0, 0]))   # symmetric
+
+
+@pytest.mark.parametrize("soil_name", ["dry_sand", "azimi_2013"])
+def test_saturated_berm_costs_bekkers_front_bulldozing(soil_name):
+    soil = get_soil(soil_name)
+    on = ElastoplasticLaw(soil=soil, front_bulldozing=True)
+    off = ElastoplasticLaw(soil=soil)
+    states = [on.initial_state(1), off.initial_state(1)]
+    (lam_on, _, _), (lam_off, _, _) = _steps([on, off], 0.05, 100, states)[-1]
+    cost = lam_on[0] - lam_off[0]
+    bk = [float(wong_reece(Z_W, -1.0, R_W, B_W, soil, front_bulldozing=fb)["F_t"][0])
+          for fb in (True, False)]
+    assert cost < 0.0
+    assert abs(cost - (bk[0] - bk[1])) <= TOL["bekker_rel"] * abs(cost)
+
+
+def test_fused_step_equals_the_generic_path_with_front_bulldozing():
+    from rover_sim.run import Run, TraceRecorder, run
+    from rover_sim.scenario import build, load_scenario
+
+    scn = load_scenario(SCENARIOS / "rocker_bogie_flat_sand.toml",
+                        ["contact.params.front_bulldozing=true"], law="elastoplastic")
+    fused, generic = build(scn), build(scn)
+    assert fused.sim.fused and fused.sim.law.front_bulldozing
+    object.__setattr__(generic.sim, "_fused", None)            # the same simulator, the Python glue
+    traces = []
+    for rr in (fused, generic):
+        rec = TraceRecorder()
+        run(Run(rr.sim, rr.q0, rr.v0, 400, 10), [rec])
+        traces.append(rec.result())
+    a, b = traces
+    for key in ("q", "v", "wheel_force"):
+        scale = max(float(np.max(np.abs(b[key]))), 1e-9)
+        assert np.max(np.abs(a[key] - b[key])) <= TOL["fused_rel"] * scale, key
