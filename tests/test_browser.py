@@ -422,7 +422,12 @@ def test_play_live_process_stops_its_server_on_sigterm(run):
     trace, _, _ = run
     code = ("import sys; from rover_sim import playback; "
             "playback.play_live(sys.argv[1], hold=True); print('stopped', flush=True)")
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    # a tag in the environment, which the meshcat server process it starts inherits: after the
+    # kill no process may carry it (an orphaned server would).  Asking the URL instead is not
+    # enough when tests run in parallel: another worker's server may take the freed port at once.
+    tag = f"rover-sim-sigterm-{os.getpid()}-{time.monotonic_ns()}"
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               ROVER_SIM_TEST_TAG=tag)
     proc = subprocess.Popen([sys.executable, "-c", code, trace], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=str(ROOT))
     try:
@@ -439,5 +444,30 @@ def test_play_live_process_stops_its_server_on_sigterm(run):
             proc.wait()
     assert proc.returncode == 0, err
     assert "stopped" in out
-    with pytest.raises((urllib.error.URLError, ConnectionError, OSError)):
-        urllib.request.urlopen(url, timeout=3)
+    if os.path.isdir("/proc/self"):
+        deadline = time.monotonic() + 5.0
+        while _tagged_processes(tag) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _tagged_processes(tag) == []
+    else:
+        with pytest.raises((urllib.error.URLError, ConnectionError, OSError)):
+            urllib.request.urlopen(url, timeout=3)
+
+
+def _tagged_processes(tag: str) -> list[int]:
+    """PIDs of the live processes whose environment holds ROVER_SIM_TEST_TAG=tag (Linux /proc)."""
+    needle = f"ROVER_SIM_TEST_TAG={tag}".encode()
+    pids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/environ", "rb") as fh:
+                env = fh.read().split(b"\0")
+            with open(f"/proc/{d}/stat", "rb") as fh:
+                zombie = fh.read().rsplit(b")", 1)[1].split()[0] == b"Z"
+        except OSError:             # gone, or not ours to read
+            continue
+        if needle in env and not zombie:
+            pids.append(int(d))
+    return pids
