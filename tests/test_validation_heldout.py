@@ -134,3 +134,20 @@ def test_lugged_low_slip_thrust(results, key):
     rel = np.abs(np.array(lg["rel_error"]))
     assert lg["grousers_modelled"] and np.all(rel <= TOL["lug_rel"]), \
         {"measured": lg["measured_dp"], "predicted": lg["predicted_dp"], "grousers": lg["grousers_modelled"]}
+
+
+@pytest.mark.slow
+def test_lugged_split_reads_the_smooth_wheel_at_the_same_slips(results):
+    """The report's split of the lugged error (smooth wheel measured, grouser gain) reads the
+    smooth wheel's rows at the lugged rows' slips: checked against the CSV read here by hand."""
+    import csv
+
+    for lg in results["lugged"]:
+        if not lg["smooth_file"]:
+            assert all(m is None for m in lg["measured_smooth_dp"])
+            continue
+        with open(VALIDATION / "data" / lg["smooth_file"], newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        for s, m in zip(lg["slips"], lg["measured_smooth_dp"]):
+            dp = [float(r["drawbar_pull_N"]) for r in rows if abs(float(r["slip"]) - s) < 1e-6]
+            assert dp and m == pytest.approx(np.mean(dp), rel=1e-12), (lg["key"], s)

@@ -278,7 +278,7 @@ def run_lugged(lg: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
     grousers = all(available(f) for f in FEATURES if "grousers" in f[1])
     feats = [f for f in FEATURES if available(f) and f[2] == ()]     # switches only, no refit here
     opts = _options(feats)
-    fit_info = None
+    fit_info, smooth = None, None
     if lg["smooth"]:
         smooth = read_conditions(os.path.join(DATA, lg["smooth"]))
         names, _ = _fit_names(lg["fit"], [f for f in FEATURES if available(f)], smooth)
@@ -291,10 +291,20 @@ def run_lugged(lg: dict, log: Callable[[str], None] = print) -> dict[str, Any]:
     p_smooth = predict(_smooth(sub, False), soil, opts)
     meas = sub.measured["drawbar_pull_N"]
     rel = (p_lug["drawbar_pull_N"] - meas) / meas
+    # the smooth wheel's measured DP at the same slips (None where that study has no such row):
+    # lugged − smooth splits the error into the soil's part and the grouser model's part
+    meas_smooth = [None] * len(sub.ids)
+    if smooth is not None:
+        s_slip = np.round(smooth.slip, 6)
+        for i, si in enumerate(np.round(sub.slip, 6)):
+            k = np.flatnonzero(s_slip == si)
+            if k.size:
+                meas_smooth[i] = float(np.mean(smooth.measured["drawbar_pull_N"][k]))
     log(f"heldout: {lg['key']}: lugged DP {p_lug['drawbar_pull_N']} vs {meas}")
     return dict(key=lg["key"], file=lg["file"], smooth_file=lg["smooth"], grousers_modelled=grousers,
                 fit=fit_info, slips=list(lg["slips"]), ids=list(sub.ids), measured_dp=meas.tolist(),
                 predicted_dp=p_lug["drawbar_pull_N"].tolist(), smooth_dp=p_smooth["drawbar_pull_N"].tolist(),
+                measured_smooth_dp=meas_smooth,
                 rel_error=rel.tolist(), target=lg["target"], options=opts,
                 passed=bool(np.all(np.abs(rel) <= 0.30)) if lg["target"] else None)
 
@@ -436,15 +446,23 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
           "features), then the lugged wheel predicted with its grouser height and count"
           + ("" if all(lg["grousers_modelled"] for lg in res["lugged"]) else
              " — **the installed law has no grouser model, so the lugged wheel is predicted as the "
-             "smooth one**") + ". Target: within 30 % of the measured at s = 0.1 and 0.2.", "",
-          "| wheel | s | measured DP [N] | predicted DP [N] | as a smooth wheel [N] | error | |",
-          "|---|---|---|---|---|---|---|"]
+             "smooth one**") + ". Target: within 30 % of the measured at s = 0.1 and 0.2. The last "
+          "columns split the error: the smooth wheel measured at the same slip, and the grousers' gain "
+          "(lugged − smooth) as predicted and as measured — the soil fitted on the smooth wheel "
+          "carries the rest.", "",
+          "| wheel | s | measured DP [N] | predicted DP [N] | as a smooth wheel [N] | error | | "
+          "smooth wheel measured [N] | grouser gain predicted / measured [N] |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for lg in res["lugged"]:
         for i, s in enumerate(lg["slips"]):
             verdict = ("met" if abs(lg["rel_error"][i]) <= 0.3 else "**not met**") if lg["target"] \
                 else "reported only (catalogue soil)"
+            ms = (lg.get("measured_smooth_dp") or [None] * len(lg["slips"]))[i]
+            gain = ("—" if ms is None else
+                    f"{_f(lg['predicted_dp'][i] - lg['smooth_dp'][i])} / {_f(lg['measured_dp'][i] - ms)}")
             L.append(f"| {lg['key']} | {s:g} | {_f(lg['measured_dp'][i])} | {_f(lg['predicted_dp'][i])} | "
-                     f"{_f(lg['smooth_dp'][i])} | {lg['rel_error'][i] * 100:+.0f} % | {verdict} |")
+                     f"{_f(lg['smooth_dp'][i])} | {lg['rel_error'][i] * 100:+.0f} % | {verdict} | "
+                     f"{'—' if ms is None else _f(ms)} | {gain} |")
     L += ["", f"Held-out section computed in {res['runtime_s']:.0f} s.", ""]
     return L
 
