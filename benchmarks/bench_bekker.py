@@ -154,7 +154,7 @@ def main(argv=None) -> int:
                 ("rocker-bogie, bulldozing + rebound 0.3", {"bulldozing": True, "rear_ratio": 0.3}, rb),
                 ("rocker-bogie, issue-15 features on", FEATURES_ON, rb),
                 ("rocker-bogie, features + n2, n_beta", FEATURES_ON, rb, SOIL_ON),
-                ("rocker-bogie, features, wheels at rest (hold rows)", FEATURES_ON, rocker_bogie_wheels(
+                ("rocker-bogie, features, wheels at rest (hold blend)", FEATURES_ON, rocker_bogie_wheels(
                     rest=True))]
     base = None
     for label, params, prob, *sl in variants:

@@ -929,12 +929,11 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
     hold = prm[_HOLD] != 0.0
     if hold and st.shape[0] != 2 * nw:
         raise ValueError("bekker shear_state: the state must hold 2 entries per wheel")
-    # F_t, F_n, T depend on tan β too with combined slip or n_β: a fourth row (z⁺, s, tb + dtb)
+    # F_t, F_n, T depend on tan β too with combined slip or n_β: analytic in the base row
     comb = prm[_COMB] != 0.0 and lateral
     tb_dep = comb or prm[_NB] != 0.0
-    # rows (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds), (z⁺, s, tb + dtb); with shear_state and f < 1 the
-    # hold strength at (z⁺, 0) and (z⁺ + dz, 0)
-    K = np.empty((6, 13))
+    # rows (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds); with shear_state they carry the hold strength too
+    K = np.empty((3, 13))
     Kd = np.empty((3, 5))           # F_tau, F_c, F_l, F_n, T and their ∂/∂z, ∂/∂s
     O = np.empty((3, 4))            # F_t, F_l, F_n, M_l and their ∂/∂z, ∂/∂s
     sig_f = np.empty(tab.shape[1])         # σ and ∂σ/∂tan β (n_β) of the front nodes
@@ -1031,13 +1030,10 @@ def _bekker_law_kernel(h, gravity, r, b, z, u_c, slip, v_x, omega, on, tab, prm,
                 G[i, row, 4] += bx * ri
         F_l = O[0, 1]
         if hold and f < 1.0:
-            # the strength a stopped wheel holds with is taken at s = 0: the slip of a wheel at
-            # rest is the regularisation's, and through σ(s) it would act as a steep dashpot
-            _wong_reece_row(z_p, 0.0, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
-                            gravity, K[4], sig_f, C, diff, math.nan, zr_i, zu_i)
-            _wong_reece_row(z_p + dz, 0.0, ri, bi, tb, tab, prm, lateral, bulldozing, clip_ratio,
-                            gravity, K[5], sig_f, C, diff, math.nan, zr_i, zu_i)
-            F_l = _hold_rows(h, gravity, prm, K, dz, st[2 * i], st[2 * i + 1],
+            # the strength a stopped wheel holds with is that of the σ the rolling law has, at
+            # the faded slip s f (rows 0, 1, 2 already carry it and its z and s differences);
+            # the raw slip of a wheel at rest, the regularisation's, would act as a steep dashpot
+            F_l = _hold_rows(h, gravity, prm, K, dz, ds, s_vt, s_wl, st[2 * i], st[2 * i + 1],
                              u_c[i, 0], u_c[i, 1], f, df_q * vx, df_q * ri * (vx + V), ri, bi, zi,
                              O, G[i])
         F_n = O[0, 2] - c_z * v_n
@@ -1067,20 +1063,23 @@ def _hold_gain(jx, jy, inv_K, inv_Ky):
 
 
 @_jit.njit
-def _hold_rows(h, gravity, prm, K, dz, jx0, jy0, v_t, v_l, f, f_vt, f_wl, r, b, z, O, Gi):
+def _hold_rows(h, gravity, prm, K, dz, ds, s_vt, s_wl, jx0, jy0, v_t, v_l, f, f_vt, f_wl, r, b,
+               z, O, Gi):
     """Shear-displacement state (law docstring, "Holding"): blend the rolling forces of O (F_t,
     F_l, M_l, already in O[0] and Gi) with the hold forces of the patch displacement j⁺ = j +
     h (−v_t, v_l), weight 1 − f; adds their derivatives to Gi; returns the blended F_l.  K rows
-    4 and 5: the hold strength integrals at (z⁺, 0) and (z⁺ + dz, 0)."""
+    0, 1, 2: the hold strength integrals at (z⁺, s), (z⁺ + dz, s), (z⁺, s + ds), s the faded slip
+    the rolling law used, whose derivatives are s_vt, s_wl."""
     inv_K, inv_Ky = prm[_INVK], prm[_INVKY]
     w = 1.0 - f
     # end-of-step displacement, linearised: the patch takes the share w of the rim's motion (the
     # rolling law carries the rest; bekker_advance)
     jx, jy = jx0 - h * w * v_t, jy0 + h * w * v_l
     gx, gy, gxx, gxy, gyx, gyy = _hold_gain(jx, jy, inv_K, inv_Ky)
-    Ax, Ay, AT = K[4, 6], K[4, 7], K[4, 8]
-    # the strength integrals move with z⁺ (∂z⁺/∂v_n = −h)
-    ax_z, ay_z, at_z = (K[5, 6] - Ax) / dz, (K[5, 7] - Ay) / dz, (K[5, 8] - AT) / dz
+    Ax, Ay, AT = K[0, 6], K[0, 7], K[0, 8]
+    # the strength integrals move with z⁺ (∂z⁺/∂v_n = −h) and with the slip s (∂s/∂v_t, ∂s/∂ω_l)
+    ax_z, ay_z, at_z = (K[1, 6] - Ax) / dz, (K[1, 7] - Ay) / dz, (K[1, 8] - AT) / dz
+    ax_s, ay_s, at_s = (K[2, 6] - Ax) / ds, (K[2, 7] - Ay) / ds, (K[2, 8] - AT) / ds
     # damping of the patch spring, c = 2ζ sqrt(k m): k its tangent stiffness at the start-of-step
     # j, m = W(z)/g with W(z) the closed-form zero-slip load at the start-of-step z (as c_z): both
     # independent of u_c, so that G needs only −c
@@ -1113,6 +1112,12 @@ def _hold_rows(h, gravity, prm, K, dz, jx0, jy0, v_t, v_l, f, f_vt, f_wl, r, b, 
     hx_a = gx - (0.5 * c_x * v_t / Ax if Ax > 0.0 else 0.0)
     hy_a = -gy - (0.5 * c_y * v_l / Ay if Ay > 0.0 else 0.0)
     dHx_vn, dHy_vn, dHT_vn = -h * hx_a * ax_z, -h * hy_a * ay_z, -h * gx * at_z
+    dHx_vt += hx_a * ax_s * s_vt
+    dHx_wl += hx_a * ax_s * s_wl
+    dHy_vt += hy_a * ay_s * s_vt
+    dHy_wl += hy_a * ay_s * s_wl
+    dHT_vt += gx * at_s * s_vt
+    dHT_wl += gx * at_s * s_wl
     O[0, 0] = F_t0 + w * Hx
     O[0, 3] = M_l0 + r * w * Hx - w * HT
     Gi[0, 0] += w * dHx_vt - Hx * f_vt
@@ -1199,8 +1204,9 @@ class BekkerLaw(ContactLaw):
 
     (L = max(r sin θ_f, 0.01 r) the contact length; a wheel out of contact starts from 0).  The
     patch resists with the same Janosi–Hanamoto law on the strength integrals of the rim
-    (module docstring, Features: H_x, H_y, H_T, taken at s = 0 — the slip of a wheel at rest is
-    the regularisation's) and one elliptic mobilisation m = 1 − exp(−sqrt((j_t/K)² + (j_l/K_y)²))
+    (module docstring, Features: H_x, H_y, H_T of the σ the rolling law has, at the faded slip
+    s f, so they come with the force row and its z and s differences at no extra kernel row; the
+    raw slip of a wheel at rest is the regularisation's) and one elliptic mobilisation m = 1 − exp(−sqrt((j_t/K)² + (j_l/K_y)²))
     along j, at the linearly implicit j⁺ = j + h(1 − f)(−v_t, v_l), with a damper c = 2ζ sqrt(k W/g)
     (k the patch's tangent stiffness at the start-of-step j, W(z) the closed-form load of the
     vertical damping, ζ = ``shear_damping_ratio``):
