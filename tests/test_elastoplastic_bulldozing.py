@@ -161,3 +161,14 @@ def test_fused_step_equals_the_generic_path_with_front_bulldozing():
     for key in ("q", "v", "wheel_force"):
         scale = max(float(np.max(np.abs(b[key]))), 1e-9)
         assert np.max(np.abs(a[key] - b[key])) <= TOL["fused_rel"] * scale, key
+
+
+@pytest.mark.interp
+@pytest.mark.parametrize("kw, field", [({"front_bulldozing": 1}, "front_bulldozing"),
+                                       ({"bulldozing_mobilisation": 0.0}, "bulldozing_mobilisation"),
+                                       ({"bulldozing_mobilisation": 1.5}, "bulldozing_mobilisation")])
+def test_bad_bulldozing_parameters_name_the_field(kw, field):
+    from contact_laws.base import ParameterError
+
+    with pytest.raises(ParameterError, match=field):
+        ElastoplasticLaw(soil=get_soil("dry_sand"), **kw)
