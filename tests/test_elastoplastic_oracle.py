@@ -6,7 +6,8 @@ plain Python: the velocity field (lattice motion, the compression field δ_WR wi
 minimum, the increments), the elastic predictor, the cap and its closed-form return with the
 Bekker-calibrated hardening, remoulding, the Mohr–Coulomb band with its hardening m(κ) and radial
 return (the consistency equation solved by ``brentq``, not by Newton), the linear interpolation of
-σ to the rim, the Wong–Reece sums of the rim stresses, the damping and G.  It never calls the law's
+σ to the rim, the Wong–Reece sums of the rim stresses, the damping, the front berm (option
+``front_bulldozing``: R_f from Ishigami's D1, D2) and G.  It never calls the law's
 kernels or helpers; it reads only the law's parameters.  It is compared with the kernel's lam_w, G,
 extras and the whole advanced state after one step from random states (synthetic ones, states of
 random histories, states recorded in a rocker–bogie run) and edge cases.
