@@ -184,6 +184,19 @@ the moment at C; a wheel out of contact, or at z⁺ = 0, has none.  In G, while 
 elastic, ∂q/∂v_t = −h k_f and ∂q/∂ω_l = −h k_f r (v_x = v_t + r ω_l), symmetric and negative:
 dissipative; R_f's dependence on z is held fixed, as σ's is.
 
+Side-wall bulldozing (``bulldozing``, as ``bekker``'s: the soil pushed sideways by the wheel's side
+wall when it slips laterally, Ishigami 2007 after Bekker 1960 / Hegedus), with h(θ) = r(cos θ −
+cos θ_f) the depth of the rim at θ:
+
+    F_b(z) = ∫_{θ_r}^{θ_f} D1 (c h + D2 γ h²/2) (r − h cos θ) dθ      (8-point Gauss–Legendre)
+
+the same element as the front berm, laterally: its force on the wheel along l, q_l⁺ = clip(q_l −
+k_l h v_l, ±F_b(z⁺)), k_l = F_b/(m z) with the same m, v_l the lateral velocity of C (the band's).
+``bekker`` mobilises each angle's share by 1 − exp(−|j_y|/K_y) of the steady lateral shear
+displacement and applies it with the sign of β; here the berm builds with the lateral travel and
+keeps its force when the wheel stops sliding.  Saturated, the two are the same F_b (tests).
+q_l adds to F_l; in G, while elastic, ∂q_l/∂v_l = −h k_l.
+
 Forces (same wrench and convention as every law, DESIGN §3): σ of the soil points is
 interpolated linearly in x to the rim points (constant beyond the outermost soil point, never
 across the ring seam); a rim point touches the soil where that σ > 0 and cos θ > cos θ_f (τ = κ = 0
@@ -244,8 +257,9 @@ are the wheel's generalized velocities only (slip enters only through c1 + c2 s)
 
 Assumptions and limitations
 ---------------------------
-* Plane (x, z) kinematics per wheel; lateral motion only shears the band (no side-wall
-  bulldozing, no lateral soil flow); yaw rate ignored in the band's slip.
+* Plane (x, z) kinematics per wheel; lateral motion shears the band and, with ``bulldozing``,
+  loads the side-wall berm (no lateral soil flow under the wheel); yaw rate ignored in the band's
+  slip.
 * The flow-zone boundary θ_m uses the instantaneous slip (through c1, c2); the zone's stored
   compression and the band's stresses carry the history.
 * No rut memory between wheels or passes (the terrain is not deformed); soil enters virgin or with
@@ -317,7 +331,8 @@ class ElastoplasticState:
     registered [m].  Rim points (nw, M): ``tau`` (nw, M, 2) band shear stress (t, l) [Pa],
     ``kappa`` plastic shear displacement [m]; ``psi`` (nw,) phase [slots].  ``bull`` (nw,) the
     force of the soil heaped in front of the wheel on it along t [N] (``front_bulldozing``; 0
-    without).  ``ready`` is False until the first evaluate sees the wheel geometry
+    without), ``bull_l`` (nw,) that of the soil pushed by its side wall, along l [N]
+    (``bulldozing``).  ``ready`` is False until the first evaluate sees the wheel geometry
     (``initial_state`` only knows nw).
     """
 
@@ -333,6 +348,7 @@ class ElastoplasticState:
     tau: Any = None
     kappa: Any = None
     bull: Any = None
+    bull_l: Any = None
 
 
 def flow_field(theta, z, s, r, soil: Soil, d=1.0, rear_ratio=0.0, peak_smoothing=0.3):
@@ -372,8 +388,10 @@ class ElastoplasticLaw(ContactLaw):
     grouser_count: int = param(0, "-", "number of grousers around the rim (0: smooth wheel)")
     front_bulldozing: bool = param(False, "-", "front bulldozing resistance b·R_b(z) of a sinking or "
                                                "locked wheel, as bekker's, built up by its travel")
+    bulldozing: bool = param(False, "-", "side-wall bulldozing of a side-slipping wheel, as bekker's "
+                                         "(Ishigami 2007), built up by its lateral travel")
     bulldozing_mobilisation: float = param(0.04, "-", "travel, over the sinkage, that mobilises the "
-                                                      "full front bulldozing resistance")
+                                                      "full front and side-wall bulldozing resistance")
 
     uses_soil = True
     dissipative = True
@@ -403,9 +421,9 @@ class ElastoplasticLaw(ContactLaw):
         check_range("grouser_height", self.grouser_height, 0.0, 1.0)
         object.__setattr__(self, "grouser_height", float(self.grouser_height))
         object.__setattr__(self, "grouser_count", check_int("grouser_count", self.grouser_count, 0, 1000))
-        if not isinstance(self.front_bulldozing, (bool, np.bool_)):
-            raise ParameterError("front_bulldozing",
-                                 f"must be true or false, got {self.front_bulldozing!r}")
+        for name in ("front_bulldozing", "bulldozing"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ParameterError(name, f"must be true or false, got {getattr(self, name)!r}")
         check_range("bulldozing_mobilisation", self.bulldozing_mobilisation, 0.0, 1.0, lo_open=True)
         object.__setattr__(self, "_cache", None)        # the last evaluate (problem, state, result)
         object.__setattr__(self, "_consts", self._kernel_constants())
@@ -447,9 +465,14 @@ class ElastoplasticLaw(ContactLaw):
         # 2007 after Bekker/Hegedus); D1 = 0 switches it off; stored without b and g
         X_c = math.pi / 4 - soil.friction_angle / 2
         cot_X = 1.0 / math.tan(X_c)
-        C[_C_FB1] = cot_X + math.tan(X_c + soil.friction_angle) if self.front_bulldozing else 0.0
+        D1 = cot_X + math.tan(X_c + soil.friction_angle)
+        C[_C_FB1] = D1 if self.front_bulldozing else 0.0
+        C[_C_SB1] = D1 if self.bulldozing else 0.0
         C[_C_FB2] = 0.5 * (cot_X + cot_X * cot_X * math.tan(soil.friction_angle)) * soil.density
         C[_C_FBM] = self.bulldozing_mobilisation
+        u, w = np.polynomial.legendre.leggauss(_N_GL)           # on [−1, 1] → [0, 1]
+        C[_C_GLU:_C_GLU + _N_GL] = 0.5 * (u + 1.0)
+        C[_C_GLW:_C_GLW + _N_GL] = 0.5 * w
         return C
 
     def initial_state(self, nw: int) -> ElastoplasticState:
@@ -497,14 +520,16 @@ class ElastoplasticLaw(ContactLaw):
         return ElastoplasticState(ready=True, nw=nw, phi=np.zeros(nw), z=z,
                                   fresh=np.zeros((nw, N), bool), delta=field, zeta=zeta,
                                   sigma=sigma, psi=np.zeros(nw), tau=np.zeros((nw, M, 2)),
-                                  kappa=np.zeros((nw, M)), bull=np.zeros(nw))
+                                  kappa=np.zeros((nw, M)), bull=np.zeros(nw),
+                                  bull_l=np.zeros(nw))
 
     def _predict(self, problem: ContactProblem, st: ElastoplasticState):
         """``_predict_kernel`` on (problem, st): the tuple documented there (a state made before
         the berm's force was state has none: no berm)."""
-        bull = np.zeros(st.nw) if st.bull is None else np.ascontiguousarray(st.bull, dtype=np.float64)
+        bull, bull_l = (np.zeros(st.nw) if x is None else np.ascontiguousarray(x, dtype=np.float64)
+                        for x in (st.bull, st.bull_l))
         return _predict_kernel(self._consts, *_kernel_inputs(problem), st.phi, st.z, st.fresh,
-                               st.delta, st.zeta, st.psi, st.tau, st.kappa, bull,
+                               st.delta, st.zeta, st.psi, st.tau, st.kappa, bull, bull_l,
                                *_history(problem))
 
     # ------------------------------------------------------------------ interface
@@ -528,7 +553,7 @@ class ElastoplasticLaw(ContactLaw):
         else:
             upd = self._predict(problem, st)
         delta, zeta, sigma, tau, kappa = upd[:5]
-        bull = upd[9]
+        bull, bull_l = upd[9], upd[10]
         # the predicted arrays belong to nobody else (evaluate returned only lam, G and reductions):
         # the kernel applies the seam resets to them in place and they become the new state
         phi, psi, z, fresh = _advance_kernel(
@@ -537,7 +562,8 @@ class ElastoplasticLaw(ContactLaw):
             np.ascontiguousarray(u_next, dtype=np.float64), st.phi, st.psi, zeta, sigma, tau, kappa,
             *_history(problem))
         return ElastoplasticState(ready=True, nw=st.nw, phi=phi, z=z, fresh=fresh, delta=delta,
-                                  zeta=zeta, sigma=sigma, psi=psi, tau=tau, kappa=kappa, bull=bull)
+                                  zeta=zeta, sigma=sigma, psi=psi, tau=tau, kappa=kappa, bull=bull,
+                                  bull_l=bull_l)
 
     # ------------------------------------------------------------------ diagnostics
     def rim_stresses(self, problem: ContactProblem, state: ElastoplasticState):
@@ -561,7 +587,11 @@ class ElastoplasticLaw(ContactLaw):
 # the constants vector of ``ElastoplasticLaw._kernel_constants``
 (_C_C1, _C_C2, _C_REAR, _C_PEAK, _C_ENTRY, _C_REMOULD, _C_N, _C_KC, _C_KPHI, _C_COH, _C_TANPHI,
  _C_K, _C_KS, _C_EOED, _C_ZDR, _C_DAMP, _C_DRATIO, _C_HG, _C_GC, _C_GG, _C_FB1, _C_FB2, _C_FBM,
- _C_SIZE) = range(24)
+ _C_SB1) = range(24)
+_N_GL = 8                              # Gauss–Legendre nodes of the side-wall integral F_b
+_C_GLU = _C_SB1 + 1                    # its nodes on [0, 1], then its weights
+_C_GLW = _C_GLU + _N_GL
+_C_SIZE = _C_GLW + _N_GL
 
 
 def _per_wheel(a, nw: int) -> np.ndarray:
@@ -678,7 +708,7 @@ def _offset(z_r, z_u):
 
 @_jit.njit
 def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delta0, zeta0, psi,
-                    tau0, kappa0, bull0, z_r, z_u):
+                    tau0, kappa0, bull0, bull_l0, z_r, z_u):
     """The state at the end of the step moved with the problem's velocities u_c, its wrench and
     G (module docstring).
 
@@ -691,8 +721,8 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
     k z_uⁿ, the pressure it carried (Wong's repetitive loading, as in ``bekker``).  Returns the predicted end-of-step state
     (δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M)), lam_w (nw, 6), G (nw, 6, 6), the extras
     (7, nw): θ_f, θ_m, σ_max, c_z, k_z, z⁺, max ζ⁺, the rim samples (nw, M, 2): θ and the
-    σ interpolated to the rim point (0 off the soil), in lattice order, and the front berm's
-    force (nw,) of the predicted state.
+    σ interpolated to the rim point (0 off the soil), in lattice order, and the front and the
+    side berm's forces (nw,) of the predicted state.
     """
     nw, N = delta0.shape
     M = kappa0.shape[1]
@@ -703,7 +733,7 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
             or fresh.shape[0] != nw or fresh.shape[1] != N or zeta0.shape[0] != nw
             or zeta0.shape[1] != N or tau0.shape[0] != nw or tau0.shape[1] != M
             or tau0.shape[2] != 2 or kappa0.shape[0] != nw or bull0.shape[0] != nw
-            or C.shape[0] != _C_SIZE):
+            or bull_l0.shape[0] != nw or C.shape[0] != _C_SIZE):
         raise ValueError("elastoplastic kernel: problem and state shapes disagree")
     # δ, ζ, σ, τ, κ become the next state (``advance``): fresh arrays, never the inputs
     delta = np.empty((nw, N))
@@ -716,6 +746,7 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
     ext = np.empty((7, nw))
     rim = np.empty((nw, M, 2))
     bull = np.zeros(nw)
+    bull_l = np.zeros(nw)
     for i in range(nw):
         _predict_wheel(C, h, g, i, r[i], b[i], z[i], slip[i], contact[i], u_c, phi[i], z_st[i],
                        psi[i], fresh, delta0, zeta0, tau0, kappa0,
@@ -723,7 +754,9 @@ def _predict_kernel(C, h, g, r, b, z, slip, contact, u_c, phi, z_st, fresh, delt
                        _offset(z_r[i], z_u[i]), C[_C_ENTRY])
         if C[_C_FB1] != 0.0 and contact[i]:
             _front_berm(C, h, g, i, r[i], b[i], ext[5, i], u_c, bull0[i], bull, lam, G)
-    return delta, zeta, sigma, tau, kappa, lam, G, ext, rim, bull
+        if C[_C_SB1] != 0.0 and contact[i]:
+            _side_berm(C, h, g, i, r[i], ext[5, i], u_c, bull_l0[i], bull_l, lam, G)
+    return delta, zeta, sigma, tau, kappa, lam, G, ext, rim, bull, bull_l
 
 
 @_jit.njit
@@ -968,6 +1001,35 @@ def _front_berm(C, h, g, i, r, b, z_new, u_c, q0, bull, lam, G):
 
 
 @_jit.njit
+def _side_berm(C, h, g, i, r, z_new, u_c, q0, bull_l, lam, G):
+    """Side-wall bulldozing of wheel ``i`` (module docstring): F_b(z⁺) by Gauss–Legendre over
+    [θ_r, θ_f], the berm's force q_l = clip(q0 − k_l h v_l, ±F_b) into ``bull_l[i]`` and F_l,
+    and −h k_l to G[1, 1] while it is elastic."""
+    zc = min(z_new, _Z_MAX * r)
+    if zc <= 0.0:
+        return
+    cos_f = 1.0 - zc / r
+    th_f = math.acos(cos_f)
+    th_r = -C[_C_REAR] * th_f
+    span = th_f - th_r
+    c, k2 = C[_C_COH], C[_C_FB2] * g
+    F = 0.0
+    for k in range(_N_GL):
+        th = th_r + span * C[_C_GLU + k]
+        ct = math.cos(th)
+        hh = r * (ct - cos_f)
+        F += C[_C_GLW + k] * (c * hh + k2 * hh * hh) * (r - hh * ct)
+    F *= C[_C_SB1] * span
+    k_l = F / (C[_C_FBM] * zc)
+    q_tr = q0 - h * k_l * u_c[i, 1]
+    q = min(max(q_tr, -F), F)
+    bull_l[i] = q
+    lam[i, 1] += q
+    if -F < q_tr < F:
+        G[i, 1, 1] -= h * k_l
+
+
+@_jit.njit
 def _advance_kernel(C, h, r, z, u, phi, psi, zeta, sigma, tau, kappa, z_r, z_u):
     """``advance`` after the prediction: registers the lattices and the sinkage
     with the end-of-step velocities ``u`` (nw, 6) and resets the points that crossed a ring seam,
@@ -1011,12 +1073,12 @@ def _advance_kernel(C, h, r, z, u, phi, psi, zeta, sigma, tau, kappa, z_r, z_u):
 
 # ----------------------------------------------------------- LawKernel adapter (contact_laws.base)
 # The state packed in one float array, per field and wheel-major: φ, z, ψ (nw); fresh (nw, N) as
-# 0/1; δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M); the berm's force q (nw).  ``prm`` is the constants vector, then N and M.
+# 0/1; δ, ζ, σ (nw, N); τ (nw, M, 2); κ (nw, M); the berms' forces q, q_l (nw).  ``prm`` is the constants vector, then N and M.
 
 def _state_fields(nw: int, N: int, M: int):
     return (("phi", (nw,)), ("z", (nw,)), ("psi", (nw,)), ("fresh", (nw, N)), ("delta", (nw, N)),
             ("zeta", (nw, N)), ("sigma", (nw, N)), ("tau", (nw, M, 2)), ("kappa", (nw, M)),
-            ("bull", (nw,)))
+            ("bull", (nw,)), ("bull_l", (nw,)))
 
 
 @_jit.njit
@@ -1041,7 +1103,9 @@ def _state_views(st, nw, N, M):
     kappa = st[o:o + nw * M].reshape(nw, M)
     o += nw * M
     bull = st[o:o + nw]
-    return phi, z, psi, fresh, delta, zeta, sigma, tau, kappa, bull
+    o += nw
+    bull_l = st[o:o + nw]
+    return phi, z, psi, fresh, delta, zeta, sigma, tau, kappa, bull, bull_l
 
 
 @_jit.njit
@@ -1051,22 +1115,24 @@ def elastoplastic_evaluate(h, g, prm, tab, r, b, sc, inc, u_c, W, u_free, st, st
     δ, ζ, σ, τ, κ go to ``st_next`` for :func:`elastoplastic_advance`."""
     nw = sc.shape[1]
     N, M = int(prm[_C_SIZE]), int(prm[_C_SIZE + 1])
-    phi, z, psi, fresh_f, delta, zeta, sigma, tau, kappa, bull = _state_views(st, nw, N, M)
+    phi, z, psi, fresh_f, delta, zeta, sigma, tau, kappa, bull, bull_l = _state_views(st, nw, N, M)
     fresh = np.empty((nw, N), dtype=np.bool_)
     for i in range(nw):
         for k in range(N):
             fresh[i, k] = fresh_f[i, k] != 0.0
     res = _predict_kernel(prm[:_C_SIZE], h, g, r, b, sc[SC_Z], sc[SC_SLIP], inc, u_c, phi, z,
-                          fresh, delta, zeta, psi, tau, kappa, bull, sc[SC_ZR], sc[SC_ZU])
+                          fresh, delta, zeta, psi, tau, kappa, bull, bull_l, sc[SC_ZR], sc[SC_ZU])
     copy2(lam, res[5])
     copy3(G, res[6])
-    _, _, _, _, n_delta, n_zeta, n_sigma, n_tau, n_kappa, n_bull = _state_views(st_next, nw, N, M)
+    _, _, _, _, n_delta, n_zeta, n_sigma, n_tau, n_kappa, n_bull, n_bull_l = _state_views(st_next, nw,
+                                                                                         N, M)
     copy2(n_delta, res[0])
     copy2(n_zeta, res[1])
     copy2(n_sigma, res[2])
     copy3(n_tau, res[3])
     copy2(n_kappa, res[4])
     copy1(n_bull, res[9])
+    copy1(n_bull_l, res[10])
     return 0
 
 
@@ -1075,8 +1141,9 @@ def elastoplastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, 
     """``LawKernel.advance``: :func:`_advance_kernel` on the prediction left in ``st_next``."""
     nw = sc.shape[1]
     N, M = int(prm[_C_SIZE]), int(prm[_C_SIZE + 1])
-    phi, _, psi, _, _, _, _, _, _, _ = _state_views(st, nw, N, M)
-    n_phi, n_z, n_psi, n_fresh, _, n_zeta, n_sigma, n_tau, n_kappa, _ = _state_views(st_next, nw, N, M)
+    phi, _, psi, _, _, _, _, _, _, _, _ = _state_views(st, nw, N, M)
+    n_phi, n_z, n_psi, n_fresh, _, n_zeta, n_sigma, n_tau, n_kappa, _, _ = _state_views(st_next, nw,
+                                                                                       N, M)
     phi1, psi1, z1, fresh1 = _advance_kernel(prm[:_C_SIZE], h, r, sc[SC_Z], u_next, phi, psi,
                                              n_zeta, n_sigma, n_tau, n_kappa, sc[SC_ZR], sc[SC_ZU])
     copy1(n_phi, phi1)
@@ -1090,6 +1157,6 @@ def elastoplastic_advance(h, prm, tab, r, b, sc, inc, u_c, u_next, lam_applied, 
 
 def _kernel_spec(law) -> LawKernel:
     N, M = law.n_soil, law.n_rim
-    n_state = 4 + 4 * N + 3 * M      # floats per wheel
+    n_state = 5 + 4 * N + 3 * M      # floats per wheel
     return LawKernel(elastoplastic_evaluate, elastoplastic_advance, MODE_EXPLICIT,
                      np.concatenate([law._consts, [float(N), float(M)]]), np.zeros((1, 1)), n_state)

@@ -6,8 +6,9 @@ plain Python: the velocity field (lattice motion, the compression field δ_WR wi
 minimum, the increments), the elastic predictor, the cap and its closed-form return with the
 Bekker-calibrated hardening, remoulding, the Mohr–Coulomb band with its hardening m(κ) and radial
 return (the consistency equation solved by ``brentq``, not by Newton), the linear interpolation of
-σ to the rim, the Wong–Reece sums of the rim stresses, the damping, the front berm (option
-``front_bulldozing``: R_f from Ishigami's D1, D2) and G.  It never calls the law's
+σ to the rim, the Wong–Reece sums of the rim stresses, the damping, the front and side-wall berms
+(options ``front_bulldozing``, ``bulldozing``: R_f and F_b from Ishigami's D1, D2, F_b by ``quad``)
+and G.  It never calls the law's
 kernels or helpers; it reads only the law's parameters.  It is compared with the kernel's lam_w, G,
 extras and the whole advanced state after one step from random states (synthetic ones, states of
 random histories, states recorded in a rocker–bogie run) and edge cases.
@@ -91,6 +92,7 @@ OPTIONS = {                        # every option of the law, one at a time, off
                         "remould_length": 1e-3},
     "grousers": {"grouser_height": 0.01, "grouser_count": 20},      # issue 15
     "front_bulldozing": {"front_bulldozing": True, "bulldozing_mobilisation": 0.03},  # issue 15
+    "bulldozing": {"bulldozing": True, "rear_ratio": 0.3},                         # side wall
 }
 
 
@@ -170,7 +172,7 @@ def initial_state(law, P) -> dict:
     in at rest, virgin-loaded to the rim depth; lattice phases 0; no band stress."""
     N, M = law.n_soil, law.n_rim
     out = {k: [] for k in ("phi", "psi", "z", "delta", "zeta", "sigma", "fresh", "tau", "kappa",
-                           "bull")}
+                           "bull", "bull_l")}
     for i in range(P.nw):
         w = wheel_of(P, i)
         cst = constants(law, w.b)
@@ -187,6 +189,7 @@ def initial_state(law, P) -> dict:
         out["psi"].append(0.0)
         out["z"].append(z)
         out["bull"].append(0.0)
+        out["bull_l"].append(0.0)
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -220,6 +223,33 @@ def front_berm(law, w, z_new, q0, h, g):
     k_f = w.b * D1 * (soil.cohesion + D2 * gamma * z_new / 2) / law.bulldozing_mobilisation
     q_tr = q0 - k_f * h * w.v_x
     return min(max(q_tr, -R), R), k_f, -R < q_tr < R
+
+
+def side_berm(law, w, z_new, q0, h, g):
+    """The side-wall berm (module doc, Side-wall bulldozing): (q_l⁺, k_l, elastic).
+
+    F_b(z) = ∫_{θ_r}^{θ_f} D1 (c h + D2 γ h²/2)(r − h cos θ) dθ, h = r(cos θ − cos θ_f), by quad;
+    k_l = F_b/(m z); q_l⁺ = clip(q0 − k_l h v_l, ±F_b)."""
+    z = min(z_new, 0.999 * w.r)
+    if z <= 0.0:
+        return 0.0, 0.0, False
+    soil = law.soil
+    phi = soil.friction_angle
+    X_c = math.pi / 4 - phi / 2
+    D1 = 1.0 / math.tan(X_c) + math.tan(X_c + phi)
+    D2 = 1.0 / math.tan(X_c) + (1.0 / math.tan(X_c)) ** 2 / (1.0 / math.tan(phi))
+    gamma = soil.density * g
+    cos_f = 1.0 - z / w.r
+    th_f = math.acos(cos_f)
+
+    def R_b(th):
+        d = w.r * (math.cos(th) - cos_f)
+        return D1 * (soil.cohesion * d + D2 * gamma * d * d / 2) * (w.r - d * math.cos(th))
+
+    F = integrate.quad(R_b, -law.rear_ratio * th_f, th_f, epsabs=0.0, epsrel=1e-13)[0]
+    k_l = F / (law.bulldozing_mobilisation * z)
+    q_tr = q0 - k_l * h * w.v_l
+    return min(max(q_tr, -F), F), k_l, -F < q_tr < F
 
 
 def interp_sorted(x, xs, ys):
@@ -342,6 +372,10 @@ def oracle_wheel(law, P, i, S, u_next, g):
     if w.contact and law.front_bulldozing:          # its force adds to F_t (through the centre)
         q, k_f, elastic = front_berm(law, w, z_new, float(S["bull"][i]), h, g)
         F_t += q
+    q_l, elastic_l = 0.0, False
+    if w.contact and law.bulldozing:                # the side wall's adds to F_l
+        q_l, k_l, elastic_l = side_berm(law, w, z_new, float(S["bull_l"][i]), h, g)
+        F_l += q_l
     if w.contact:
         lam[:] = [F_t, F_l, max(F_n_out, 0.0), 0.0, r * F_t - T, 0.0]
         # ∂τ_t = h k_st ∂v_j, v_j = r_s ω_l − (v_t + r ω_l) cos θ; ∂τ_l = −h k_st ∂v_l
@@ -357,6 +391,8 @@ def oracle_wheel(law, P, i, S, u_next, g):
                 G[row, 0] -= a * h * k_f
                 G[row, 4] -= a * h * k_f * r
         G[1, 1] = -rb * math.fsum(wq * h * k for *_, k in rows)
+        if elastic_l:               # ∂q_l/∂v_l = −h k_l
+            G[1, 1] -= h * k_l
         if F_n_out > 0.0:
             G[2, 2] = -(c_z + h * k_z)
 
@@ -374,7 +410,7 @@ def oracle_wheel(law, P, i, S, u_next, g):
                   damping_coefficient=c_z, stiffness_z=k_z, sinkage_predicted=z_new,
                   max_compaction=max_compaction)
     return dict(lam=lam, G=G, extras=extras, delta=delta, zeta=zeta, sigma=sigma, tau=tau,
-                kappa=kappa, bull=q, phi=phi2, psi=psi2, z=max(w.z - h * u_next[i, 2], 0.0),
+                kappa=kappa, bull=q, bull_l=q_l, phi=phi2, psi=psi2, z=max(w.z - h * u_next[i, 2], 0.0),
                 fresh=fresh2, rim=sorted(samples))
 
 
@@ -382,7 +418,7 @@ def oracle_step(law, P, S, u_next) -> SimpleNamespace:
     """evaluate + advance of the whole problem by the oracle: lam_w, G, extras and the new state."""
     arrays = initial_state(law, P) if not S.ready else {
         k: np.asarray(getattr(S, k)) for k in ("phi", "psi", "z", "delta", "zeta", "sigma",
-                                                "fresh", "tau", "kappa", "bull")}
+                                                "fresh", "tau", "kappa", "bull", "bull_l")}
     u_next = np.asarray(u_next, dtype=float)
     rows = [oracle_wheel(law, P, i, arrays, u_next, max(float(P.gravity), 1e-12))
             for i in range(P.nw)]
@@ -390,7 +426,8 @@ def oracle_step(law, P, S, u_next) -> SimpleNamespace:
                           G=np.array([w["G"] for w in rows]),
                           extras={k: np.array([w["extras"][k] for w in rows])
                                   for k in rows[0]["extras"]})
-    for k in ("delta", "zeta", "sigma", "tau", "kappa", "bull", "phi", "psi", "z", "fresh", "rim"):
+    for k in ("delta", "zeta", "sigma", "tau", "kappa", "bull", "bull_l", "phi", "psi", "z", "fresh",
+              "rim"):
         setattr(out, k, np.array([w[k] for w in rows]))
     return out
 
@@ -410,8 +447,8 @@ def compare(law, P, S, u_next, what=""):
     err = {}
     rb = np.broadcast_to(np.asarray(P.r, float) * np.asarray(P.b, float), (P.nw,))
     f_scale = max(_scale(ref.lam_w), _scale(np.pi * rb * ref.extras["sigma_max"])) + 1.0
-    err["force_rel"] = max(np.abs(o.lam_w - ref.lam_w).max(),
-                           np.abs(new.bull - ref.bull).max()) / f_scale      # + the berm's state
+    err["force_rel"] = max(np.abs(o.lam_w - ref.lam_w).max(), np.abs(new.bull - ref.bull).max(),
+                           np.abs(new.bull_l - ref.bull_l).max()) / f_scale   # + the berms' state
     err["G_rel"] = np.abs(o.G - ref.G).max() / _scale(ref.G, 1.0)
     r = np.broadcast_to(np.asarray(P.r, float), (P.nw,))
     b = np.broadcast_to(np.asarray(P.b, float), (P.nw,))
@@ -489,7 +526,8 @@ def random_state(rng, law, P) -> ElastoplasticState:
                               fresh=rng.random((nw, N)) < 0.05, delta=delta, zeta=zeta,
                               sigma=rng.uniform(0.0, 1e4, (nw, N)), psi=rng.uniform(0.0, M, nw),
                               tau=tau, kappa=kappa,
-                              bull=rng.normal(0.0, 20.0, nw) * rng.choice([0.0, 1.0], nw))
+                              bull=rng.normal(0.0, 20.0, nw) * rng.choice([0.0, 1.0], nw),
+                              bull_l=rng.normal(0.0, 5.0, nw) * rng.choice([0.0, 1.0], nw))
 
 
 def _rolling(nw=1, r=0.15, b=0.1, z=0.03, v_x=0.2, omega=None, v_l=0.0, v_n=0.0, h=1e-3):
