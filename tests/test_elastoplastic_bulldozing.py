@@ -33,6 +33,7 @@ from contact_laws.soil import get_soil
 
 from .conftest import SCENARIOS
 from .test_bekker import problem_from_u
+from .test_elastoplastic_oracle import ishigami_D
 
 TOL = {
     "berm_rel": 1e-12,       # the berm's force vs the closed form, of R_f: a sum of k steps  [~1e-15]
@@ -46,23 +47,16 @@ R_W, B_W, Z_W, H = 0.15, 0.1, 0.02, 1e-3     # wheel radius, width, sinkage [m];
 
 
 def _passive(soil, b, z, m, g=9.81):
-    """(R_f, k_f): b D1 (c z + D2 γ z²/2) and R_f/(m z), X_c = π/4 − φ/2 (Ishigami 2007)."""
-    phi = soil.friction_angle
-    X_c = math.pi / 4 - phi / 2
-    cot = 1.0 / math.tan(X_c)
-    D1 = cot + math.tan(X_c + phi)
-    D2 = cot + cot ** 2 * math.tan(phi)
+    """(R_f, k_f): b D1 (c z + D2 γ z²/2) and R_f/(m z) (Ishigami 2007; D1, D2 written out in
+    tests/test_elastoplastic_oracle.py's ishigami_D)."""
+    D1, D2 = ishigami_D(soil.friction_angle)
     R = b * D1 * (soil.cohesion * z + D2 * soil.density * g * z * z / 2)
     return R, R / (m * z)
 
 
 def _sidewall(soil, r, z, rear_ratio, m, g=9.81):
     """(F_b, k_l): ∫_{θ_r}^{θ_f} D1 (c h + D2 γ h²/2)(r − h cos θ) dθ by quad, and F_b/(m z)."""
-    phi = soil.friction_angle
-    X_c = math.pi / 4 - phi / 2
-    cot = 1.0 / math.tan(X_c)
-    D1 = cot + math.tan(X_c + phi)
-    D2 = cot + cot ** 2 * math.tan(phi)
+    D1, D2 = ishigami_D(soil.friction_angle)
     cos_f = 1.0 - z / r
     th_f = math.acos(cos_f)
 
@@ -121,9 +115,13 @@ def test_berm_builds_with_travel_caps_holds_and_reverses(soil_name):
     # the path does what it is meant to: it caps at −R_f, holds there, caps at +R_f, and builds
     assert q_expected[n_fwd - 1] == q_expected[n_fwd + 19] == -R and q_expected[-1] == R
     assert got[n_fwd // 4] > -0.75 * R
+    _only_the_berm_differs(rows, lambda q: [q, 0.0, 0.0, 0.0, R_W * q, 0.0])
+
+
+def _only_the_berm_differs(rows, wrench_of):
+    """Per step, the wrench with the berm minus the wrench without it is the berm's, wrench_of(q)."""
     for (lam_on, _, q_k), (lam_off, _, _) in rows:
-        extra = np.array([q_k, 0.0, 0.0, 0.0, R_W * q_k, 0.0])
-        assert np.max(np.abs(lam_on - lam_off - extra)) <= TOL["rest_abs"]
+        assert np.max(np.abs(lam_on - lam_off - np.array(wrench_of(q_k)))) <= TOL["rest_abs"]
 
 
 @pytest.mark.interp
@@ -167,15 +165,16 @@ def test_saturated_berm_costs_bekkers_front_bulldozing(soil_name):
     assert abs(cost - (bk[0] - bk[1])) <= TOL["bekker_rel"] * abs(cost)
 
 
-def test_fused_step_equals_the_generic_path_with_front_bulldozing():
+def _fused_equals_generic(scenario, overrides):
+    """The scenario with elastoplastic run by the fused step and by the generic path (the same
+    simulator with its Python glue): their traces agree within TOL["fused_rel"]."""
     from rover_sim.run import Run, TraceRecorder, run
     from rover_sim.scenario import build, load_scenario
 
-    scn = load_scenario(SCENARIOS / "rocker_bogie_flat_sand.toml",
-                        ["contact.params.front_bulldozing=true"], law="elastoplastic")
+    scn = load_scenario(SCENARIOS / scenario, overrides, law="elastoplastic")
     fused, generic = build(scn), build(scn)
-    assert fused.sim.fused and fused.sim.law.front_bulldozing
-    object.__setattr__(generic.sim, "_fused", None)            # the same simulator, the Python glue
+    assert fused.sim.fused
+    object.__setattr__(generic.sim, "_fused", None)
     traces = []
     for rr in (fused, generic):
         rec = TraceRecorder()
@@ -185,6 +184,13 @@ def test_fused_step_equals_the_generic_path_with_front_bulldozing():
     for key in ("q", "v", "wheel_force"):
         scale = max(float(np.max(np.abs(b[key]))), 1e-9)
         assert np.max(np.abs(a[key] - b[key])) <= TOL["fused_rel"] * scale, key
+    return fused.sim.law, b
+
+
+def test_fused_step_equals_the_generic_path_with_front_bulldozing():
+    law, _ = _fused_equals_generic("rocker_bogie_flat_sand.toml",
+                                   ["contact.params.front_bulldozing=true"])
+    assert law.front_bulldozing
 
 
 @pytest.mark.interp
@@ -222,9 +228,7 @@ def test_side_berm_builds_with_lateral_travel_caps_holds_and_reverses(soil_name,
     got = np.array([r[0][2] for r in rows])
     assert q_expected[n - 1] == q_expected[n + 19] == -F and q_expected[-1] == F
     assert np.max(np.abs(got - q_expected)) <= 1e-10 * F      # F_b: 8-point rule against quad
-    for (lam_on, _, q_k), (lam_off, _, _) in rows:
-        extra = np.array([0.0, q_k, 0.0, 0.0, 0.0, 0.0])
-        assert np.max(np.abs(lam_on - lam_off - extra)) <= TOL["rest_abs"]
+    _only_the_berm_differs(rows, lambda q: [0.0, q, 0.0, 0.0, 0.0, 0.0])
 
 
 @pytest.mark.interp
@@ -266,22 +270,6 @@ def test_saturated_side_berm_is_bekkers_sidewall_bulldozing(rear):
 
 
 def test_fused_step_equals_the_generic_path_with_side_wall_bulldozing():
-    from rover_sim.run import Run, TraceRecorder, run
-    from rover_sim.scenario import build, load_scenario
-
-    scn = load_scenario(SCENARIOS / "four_wheel_skid_turn.toml",
-                        ["contact.params.bulldozing=true", "contact.params.front_bulldozing=true"],
-                        law="elastoplastic")
-    fused, generic = build(scn), build(scn)
-    assert fused.sim.fused and fused.sim.law.bulldozing
-    object.__setattr__(generic.sim, "_fused", None)
-    traces = []
-    for rr in (fused, generic):
-        rec = TraceRecorder()
-        run(Run(rr.sim, rr.q0, rr.v0, 400, 10), [rec])
-        traces.append(rec.result())
-    a, b = traces
-    assert np.abs(b["wheel_force"][..., 1]).max() > 1.0        # the wheels do slide sideways
-    for key in ("q", "v", "wheel_force"):
-        scale = max(float(np.max(np.abs(b[key]))), 1e-9)
-        assert np.max(np.abs(a[key] - b[key])) <= TOL["fused_rel"] * scale, key
+    law, b = _fused_equals_generic("four_wheel_skid_turn.toml", ["contact.params.bulldozing=true",
+                                                                 "contact.params.front_bulldozing=true"])
+    assert law.bulldozing and np.abs(b["wheel_force"][..., 1]).max() > 1.0   # sliding sideways

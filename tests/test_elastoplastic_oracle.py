@@ -208,16 +208,21 @@ def shear_return(tau_tr, kappa0, tau_f, cst):
     return [tau_tr[0] * t / t_tr, tau_tr[1] * t / t_tr], kappa, cst.k_s * H / (cst.k_s + H)
 
 
+def ishigami_D(phi):
+    """Ishigami's (2007) bulldozing coefficients (D1, D2): D1 = cot X_c + tan(X_c + φ),
+    D2 = cot X_c + cot² X_c / cot φ, X_c = π/4 − φ/2 (the soil destructive angle)."""
+    X_c = math.pi / 4 - phi / 2
+    return (1.0 / math.tan(X_c) + math.tan(X_c + phi),
+            1.0 / math.tan(X_c) + (1.0 / math.tan(X_c)) ** 2 / (1.0 / math.tan(phi)))
+
+
 def front_berm(law, w, z_new, q0, h, g):
     """The berm ahead of the wheel (module doc, Front bulldozing): (q⁺, k_f, elastic).
 
-    R_f(z) = b D1 (c z + D2 γ z²/2) with Ishigami's (2007) D1 = cot X_c + tan(X_c + φ),
-    D2 = cot X_c + cot² X_c / cot φ, X_c = π/4 − φ/2; k_f = R_f/(m z); q⁺ = clip(q0 − k_f h v_x, ±R_f)."""
+    R_f(z) = b D1 (c z + D2 γ z²/2) (:func:`ishigami_D`); k_f = R_f/(m z);
+    q⁺ = clip(q0 − k_f h v_x, ±R_f)."""
     soil = law.soil
-    phi = soil.friction_angle
-    X_c = math.pi / 4 - phi / 2
-    D1 = 1.0 / math.tan(X_c) + math.tan(X_c + phi)
-    D2 = 1.0 / math.tan(X_c) + (1.0 / math.tan(X_c)) ** 2 / (1.0 / math.tan(phi))
+    D1, D2 = ishigami_D(soil.friction_angle)
     gamma = soil.density * g
     R = w.b * D1 * (soil.cohesion * z_new + D2 * gamma * z_new ** 2 / 2)
     k_f = w.b * D1 * (soil.cohesion + D2 * gamma * z_new / 2) / law.bulldozing_mobilisation
@@ -234,10 +239,7 @@ def side_berm(law, w, z_new, q0, h, g):
     if z <= 0.0:
         return 0.0, 0.0, False
     soil = law.soil
-    phi = soil.friction_angle
-    X_c = math.pi / 4 - phi / 2
-    D1 = 1.0 / math.tan(X_c) + math.tan(X_c + phi)
-    D2 = 1.0 / math.tan(X_c) + (1.0 / math.tan(X_c)) ** 2 / (1.0 / math.tan(phi))
+    D1, D2 = ishigami_D(soil.friction_angle)
     gamma = soil.density * g
     cos_f = 1.0 - z / w.r
     th_f = math.acos(cos_f)
