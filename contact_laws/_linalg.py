@@ -1,5 +1,6 @@
 """Small dense linear algebra for the compiled kernels (n ≈ 20): Cholesky, LU with partial
-pivoting, their substitutions, and an inner product.
+pivoting, their substitutions, and an inner product; and the Gauss–Legendre rule on [0, 1] the
+laws' rim integrals use (:func:`gauss_legendre_01`, plain NumPy, at law construction).
 
 The factorisations LAPACK's ``potrf`` / ``getrf`` compute, written as loops so that Numba compiles
 them into the callers (a LAPACK call from a kernel costs more than the arithmetic at this size).
@@ -7,6 +8,8 @@ Used by the integrator's step (:mod:`rover_sim._kernels`) and by the ``coulomb``
 only, like the rest of this package.
 """
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 
@@ -16,6 +19,16 @@ from ._jit import njit
 # update whole rows B[i, :] (contiguous, long: the compiler vectorises them), skipping the zeros
 # of the factor (M̃ of a kinematic tree is sparse) — the loop order of BLAS ``trsm`` for
 # row-major data, with the same arithmetic per entry.
+
+
+@lru_cache(maxsize=64)
+def gauss_legendre_01(nq: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre nodes and weights mapped to [0, 1] (read-only, cached)."""
+    x, w = np.polynomial.legendre.leggauss(nq)
+    u, w = 0.5 * (x + 1.0), 0.5 * w
+    u.flags.writeable = False
+    w.flags.writeable = False
+    return u, w
 
 
 @njit

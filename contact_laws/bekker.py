@@ -168,7 +168,8 @@ from .base import (ContactLaw, ContactProblem, LawOutput, ParameterError, check_
                    param, register)
 from .kinematics import SLIP_EPS
 from .numerics import FD_ABS, FD_REL
-from .soil import Soil, require_soil
+from ._linalg import gauss_legendre_01
+from .soil import Soil, earth_pressure, require_soil
 
 __all__ = ["wong_reece", "stress_distribution", "rim_wrench", "steady_state",
            "bekker_static_sinkage", "bekker_compaction_resistance", "standstill_factor", "BekkerLaw",
@@ -180,16 +181,6 @@ _SKID_MIN = 1e-6          # 1 + s floor in ν = 1/(1 + s): a locked wheel (s = �
 N_QUAD_DEFAULT = 8        # GL points per branch for the dynamic law (≤ 4.2e-4 vs quad on the test grid)
 N_QUAD_STEADY = 16        # per branch for the steady-state solver (≤ 5.4e-5 vs quad+brentq measured; tests allow 1e-3)
 STEADY_COLUMNS = ("slip", "sinkage_m", "drawbar_pull_N", "torque_Nm", "normal_load_N")
-
-
-@lru_cache(maxsize=64)
-def _gauss_legendre_01(nq: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss–Legendre nodes and weights mapped to [0, 1] (read-only, cached)."""
-    x, w = np.polynomial.legendre.leggauss(nq)
-    u, w = 0.5 * (x + 1.0), 0.5 * w
-    u.flags.writeable = False
-    w.flags.writeable = False
-    return u, w
 
 
 # slots of the constant vector ``prm`` the compiled kernels read: the soil's (filled by _rule), then
@@ -214,17 +205,14 @@ class _Rule(NamedTuple):
 
 @lru_cache(maxsize=64)
 def _rule(soil: Soil, nq: int, rear_ratio: float) -> _Rule:
-    u, w = _gauss_legendre_01(nq)
+    u, w = gauss_legendre_01(nq)
     rho_r = rear_ratio
     # rear branch θ ∈ [θ_r, θ_m] = θ_f [−ρ, a]: θ/θ_f = −ρ(1 − u) + a u, weight θ_f (a + ρ) w
     # front branch θ ∈ [θ_m, θ_f] = θ_f [a, 1]: θ/θ_f = u + a (1 − u),  weight θ_f (1 − a) w
     tab = np.stack((np.concatenate((-rho_r * (1.0 - u), u)), np.concatenate((u, 1.0 - u)),
                     np.concatenate((rho_r * w, w)), np.concatenate((w, -w))))
     phi = soil.friction_angle
-    X_c = math.pi / 4 - phi / 2            # soil destructive angle
-    cot_X = 1.0 / math.tan(X_c)
-    D1 = cot_X + math.tan(X_c + phi)
-    D2 = cot_X + cot_X * cot_X * math.tan(phi)   # cot² X_c / cot φ
+    D1, D2, K_p = earth_pressure(phi)
     prm = np.zeros(_N_PRM)
     prm[[_N0, _N1, _KC, _KPHI, _C, _TANPHI, _INVK, _INVKY, _C1, _C2, _D1, _D2, _RHO]] = (
         soil.n, soil.n1, soil.k_c, soil.k_phi, soil.cohesion, math.tan(phi), 1.0 / soil.K,
@@ -232,7 +220,7 @@ def _rule(soil: Soil, nq: int, rear_ratio: float) -> _Rule:
     # skid exponent: n = n0 + n2 |s| for s < 0; n2 = None is today's single line n0 + n1 s
     prm[_N2] = -soil.n1 if soil.n2 is None else soil.n2
     prm[_NB] = soil.n_beta
-    prm[_KP] = math.tan(math.pi / 4 + phi / 2) ** 2          # Rankine passive coefficient K_p
+    prm[_KP] = K_p                                           # Rankine passive coefficient
     prm[_K0U], prm[_AU] = soil.unload_k0, soil.unload_A_u
     clip = soil.c1 - abs(soil.c2) < _RATIO_MIN or soil.c1 + abs(soil.c2) > _RATIO_MAX
     # tab and prm stay writeable although cached (nothing writes them): Numba's dispatcher takes

@@ -307,10 +307,10 @@ from typing import Any
 import numpy as np
 
 from . import _jit
-from ._linalg import copy1, copy2, copy3
+from ._linalg import copy1, copy2, copy3, gauss_legendre_01
 from .base import (MODE_EXPLICIT, SC_SLIP, SC_Z, SC_ZR, SC_ZU, ContactLaw, ContactProblem, LawKernel,
                    LawOutput, ParameterError, check_int, check_range, param, register)
-from .soil import Soil, require_soil
+from .soil import Soil, earth_pressure, require_soil
 
 __all__ = ["ElastoplasticLaw", "ElastoplasticState", "flow_field"]
 
@@ -457,22 +457,17 @@ class ElastoplasticLaw(ContactLaw):
         on = self.grouser_height > 0.0 and self.grouser_count > 0
         h_g = self.grouser_height if on else 0.0
         g_t = self.grouser_count / (2.0 * math.pi) if on else 0.0
-        K_p = math.tan(math.pi / 4 + soil.friction_angle / 2) ** 2
+        D1, D2, K_p = earth_pressure(soil.friction_angle)
         C[_C_HG] = h_g
         C[_C_GC] = g_t * h_g * 2.0 * soil.cohesion * math.sqrt(K_p)
         C[_C_GG] = g_t * h_g * K_p * soil.density
-        # front bulldozing as in bekker: R_f = b D1 (c z + D2 γ z²/2), X_c = π/4 − φ/2 (Ishigami
-        # 2007 after Bekker/Hegedus); D1 = 0 switches it off; stored without b and g
-        X_c = math.pi / 4 - soil.friction_angle / 2
-        cot_X = 1.0 / math.tan(X_c)
-        D1 = cot_X + math.tan(X_c + soil.friction_angle)
+        # front and side-wall bulldozing as in bekker: R_f = b D1 (c z + D2 γ z²/2) (Ishigami
+        # 2007 after Bekker/Hegedus); D1 = 0 switches each off; stored without b and g
         C[_C_FB1] = D1 if self.front_bulldozing else 0.0
         C[_C_SB1] = D1 if self.bulldozing else 0.0
-        C[_C_FB2] = 0.5 * (cot_X + cot_X * cot_X * math.tan(soil.friction_angle)) * soil.density
+        C[_C_FB2] = 0.5 * D2 * soil.density
         C[_C_FBM] = self.bulldozing_mobilisation
-        u, w = np.polynomial.legendre.leggauss(_N_GL)           # on [−1, 1] → [0, 1]
-        C[_C_GLU:_C_GLU + _N_GL] = 0.5 * (u + 1.0)
-        C[_C_GLW:_C_GLW + _N_GL] = 0.5 * w
+        C[_C_GLU:_C_GLU + _N_GL], C[_C_GLW:_C_GLW + _N_GL] = gauss_legendre_01(_N_GL)
         return C
 
     def initial_state(self, nw: int) -> ElastoplasticState:
@@ -524,12 +519,9 @@ class ElastoplasticLaw(ContactLaw):
                                   bull_l=np.zeros(nw))
 
     def _predict(self, problem: ContactProblem, st: ElastoplasticState):
-        """``_predict_kernel`` on (problem, st): the tuple documented there (a state made before
-        the berm's force was state has none: no berm)."""
-        bull, bull_l = (np.zeros(st.nw) if x is None else np.ascontiguousarray(x, dtype=np.float64)
-                        for x in (st.bull, st.bull_l))
+        """``_predict_kernel`` on (problem, st): the tuple documented there."""
         return _predict_kernel(self._consts, *_kernel_inputs(problem), st.phi, st.z, st.fresh,
-                               st.delta, st.zeta, st.psi, st.tau, st.kappa, bull, bull_l,
+                               st.delta, st.zeta, st.psi, st.tau, st.kappa, st.bull, st.bull_l,
                                *_history(problem))
 
     # ------------------------------------------------------------------ interface
@@ -977,6 +969,14 @@ def _predict_wheel(C, h, g, i, r, b, z, slip, contact, u_c, phi, z_st, psi, fres
     ext[6, i] = zeta_max
 
 
+@_jit.njit(inline=True)
+def _berm_step(q0, dq, R):
+    """One step of a berm (module docstring, Front bulldozing): the elastic trial q0 + dq returned
+    to |q| ≤ R, and whether it stayed elastic (then G carries its stiffness)."""
+    q_tr = q0 + dq
+    return min(max(q_tr, -R), R), -R < q_tr < R
+
+
 @_jit.njit
 def _front_berm(C, h, g, i, r, b, z_new, u_c, q0, bull, lam, G):
     """Front bulldozing of wheel ``i`` (module docstring, Front bulldozing): the berm's force
@@ -987,12 +987,11 @@ def _front_berm(C, h, g, i, r, b, z_new, u_c, q0, bull, lam, G):
     R = d1 * (C[_C_COH] + bg * z_new) * z_new
     k_f = d1 * (C[_C_COH] + bg * z_new) / C[_C_FBM]             # R_f / (m z): full at a travel m z
     v_x = u_c[i, 0] + r * u_c[i, 4]
-    q_tr = q0 - h * k_f * v_x
-    q = min(max(q_tr, -R), R)
+    q, elastic = _berm_step(q0, -h * k_f * v_x, R)
     bull[i] = q
     lam[i, 0] += q
     lam[i, 4] += r * q
-    if -R < q_tr < R:                  # elastic: ∂q/∂v_t = −h k_f, ∂q/∂ω_l = −h k_f r
+    if elastic:                        # ∂q/∂v_t = −h k_f, ∂q/∂ω_l = −h k_f r
         kh = h * k_f
         G[i, 0, 0] -= kh
         G[i, 0, 4] -= kh * r
@@ -1021,11 +1020,10 @@ def _side_berm(C, h, g, i, r, z_new, u_c, q0, bull_l, lam, G):
         F += C[_C_GLW + k] * (c * hh + k2 * hh * hh) * (r - hh * ct)
     F *= C[_C_SB1] * span
     k_l = F / (C[_C_FBM] * zc)
-    q_tr = q0 - h * k_l * u_c[i, 1]
-    q = min(max(q_tr, -F), F)
+    q, elastic = _berm_step(q0, -h * k_l * u_c[i, 1], F)
     bull_l[i] = q
     lam[i, 1] += q
-    if -F < q_tr < F:
+    if elastic:
         G[i, 1, 1] -= h * k_l
 
 

@@ -214,6 +214,19 @@ PRESETS: dict[str, Soil] = {s.name: s for s in (
 )}
 
 
+def earth_pressure(friction_angle: float) -> tuple[float, float, float]:
+    """(D1, D2, K_p) of a soil with friction angle φ [rad]: the bulldozing coefficients of
+    Ishigami et al. (2007) after Bekker (1960) / Hegedus, D1 = cot X_c + tan(X_c + φ),
+    D2 = cot X_c + cot² X_c / cot φ with the soil destructive angle X_c = π/4 − φ/2, so that a
+    blade of width b at depth z meets R = b D1 (c z + D2 γ z²/2); and Rankine's passive
+    coefficient K_p = tan²(π/4 + φ/2) (Terzaghi 1943), of a grouser's thrust."""
+    X_c = math.pi / 4 - friction_angle / 2
+    cot_X = 1.0 / math.tan(X_c)
+    return (cot_X + math.tan(X_c + friction_angle),
+            cot_X + cot_X * cot_X * math.tan(friction_angle),
+            math.tan(math.pi / 4 + friction_angle / 2) ** 2)
+
+
 def available_soils() -> list[str]:
     return sorted(PRESETS)
 

@@ -36,11 +36,14 @@ from .test_bekker import problem_from_u
 from .test_elastoplastic_oracle import ishigami_D
 
 TOL = {
-    "berm_rel": 1e-12,       # the berm's force vs the closed form, of R_f: a sum of k steps  [~1e-15]
-    "rest_abs": 1e-9,        # the wrench with the feature minus q (and r q) vs without [N]: the
-    #                          same soil and band arithmetic, bit for bit in practice
-    "fd_rel": 1e-7,          # G's berm part vs a central difference (q is linear there)
-    "bekker_rel": 1e-9,      # the saturated cost in pull vs bekker's R_f (the same formula)
+    # worst measured over this module [in brackets; the same compiled and interpreted]
+    "berm_rel": 1e-12,       # the berm's force vs the closed form, of R_f or F_b: a sum of
+    #                          k steps, and for F_b the kernel's 8-point rule against quad [5.6e-16]
+    "rest_abs": 1e-11,       # the wrench with the berm minus the berm's vs without it [N]: the
+    #                          same soil and band arithmetic, summed in another order    [3.6e-15]
+    "fd_rel": 1e-9,          # G's berm part vs a central difference (q is linear there)  [6.7e-13]
+    "bekker_rel": 1e-12,     # saturated berm vs bekker's bulldozing (front: R_f at s = −1;
+    #                          side: F_b at β → 90°, its mobilisation complete)         [5.6e-16]
     "fused_rel": 1e-9,       # fused vs generic step (tests/test_step.py's bound)
 }
 R_W, B_W, Z_W, H = 0.15, 0.1, 0.02, 1e-3     # wheel radius, width, sinkage [m]; step [s]
@@ -227,7 +230,7 @@ def test_side_berm_builds_with_lateral_travel_caps_holds_and_reverses(soil_name,
             "bull_l") + _steps([on, off], 0.0, 3 * n, states, -v, "bull_l"))
     got = np.array([r[0][2] for r in rows])
     assert q_expected[n - 1] == q_expected[n + 19] == -F and q_expected[-1] == F
-    assert np.max(np.abs(got - q_expected)) <= 1e-10 * F      # F_b: 8-point rule against quad
+    assert np.max(np.abs(got - q_expected)) <= TOL["berm_rel"] * F
     _only_the_berm_differs(rows, lambda q: [0.0, q, 0.0, 0.0, 0.0, 0.0])
 
 
@@ -266,7 +269,7 @@ def test_saturated_side_berm_is_bekkers_sidewall_bulldozing(rear):
                            rear_ratio=rear)["F_l"][0]),
           float(wong_reece(Z_W, 0.0, R_W, B_W, soil, beta=beta, rear_ratio=rear)["F_l"][0])]
     assert q < 0.0
-    assert abs(q - (bk[0] - bk[1])) <= 1e-6 * abs(q)
+    assert abs(q - (bk[0] - bk[1])) <= TOL["bekker_rel"] * abs(q)
 
 
 def test_fused_step_equals_the_generic_path_with_side_wall_bulldozing():

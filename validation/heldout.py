@@ -457,7 +457,7 @@ def markdown(res: dict[str, Any], pngs: list[str], level: int = 2, number: str =
         for i, s in enumerate(lg["slips"]):
             verdict = ("met" if abs(lg["rel_error"][i]) <= 0.3 else "**not met**") if lg["target"] \
                 else "reported only (catalogue soil)"
-            ms = (lg.get("measured_smooth_dp") or [None] * len(lg["slips"]))[i]
+            ms = lg["measured_smooth_dp"][i]
             gain = ("—" if ms is None else
                     f"{_f(lg['predicted_dp'][i] - lg['smooth_dp'][i])} / {_f(lg['measured_dp'][i] - ms)}")
             L.append(f"| {lg['key']} | {s:g} | {_f(lg['measured_dp'][i])} | {_f(lg['predicted_dp'][i])} | "
